@@ -1,0 +1,117 @@
+//! The yaw convention of the project (see `../shared/data/README.md`).
+//!
+//! 1. Level with gravity: z' is the unit vector along the mean specific force
+//!    (up), x' is the horizontal projection of the sensor's x axis, y' = z' × x'.
+//! 2. The yaw mounting angle ψ is the azimuth, counter-clockwise about z', of
+//!    the vehicle's forward axis in that frame: ψ = atan2(f_y', f_x').
+//!    ψ = 0 when the sensor's x axis points forward. Reported in (-180°, 180°].
+//! 3. Rotating every reading of a drive by δ about the up axis (Rodrigues)
+//!    turns a drive of mounting ψ into one of mounting ψ + δ.
+
+use nalgebra::{Rotation3, Unit, Vector3};
+
+use crate::message::ImuSample;
+
+/// Wrap an angle in radians to (-π, π].
+pub fn wrap_pi(a: f64) -> f64 {
+    let mut x = a % std::f64::consts::TAU;
+    if x <= -std::f64::consts::PI {
+        x += std::f64::consts::TAU;
+    } else if x > std::f64::consts::PI {
+        x -= std::f64::consts::TAU;
+    }
+    x
+}
+
+/// Wrap an angle in degrees to (-180, 180].
+pub fn wrap_deg(a: f64) -> f64 {
+    wrap_pi(a.to_radians()).to_degrees()
+}
+
+/// Signed smallest difference `a - b` of two angles in degrees, in (-180, 180].
+pub fn angle_diff_deg(a: f64, b: f64) -> f64 {
+    wrap_deg(a - b)
+}
+
+/// Mean specific force of the finite samples (the convention's "up", not normalised).
+pub fn mean_specific_force(samples: &[ImuSample]) -> Option<Vector3<f64>> {
+    let mut sum = Vector3::zeros();
+    let mut n = 0usize;
+    for s in samples {
+        if s.acc.iter().chain(s.gyro.iter()).all(|v| v.is_finite()) {
+            sum += Vector3::new(s.acc[0] as f64, s.acc[1] as f64, s.acc[2] as f64);
+            n += 1;
+        }
+    }
+    (n > 0 && sum.norm() > 0.0).then(|| sum / n as f64)
+}
+
+/// The rotation by `delta_deg` counter-clockwise about `up` (Rodrigues).
+pub fn rotation_about(up: &Vector3<f64>, delta_deg: f64) -> Rotation3<f64> {
+    Rotation3::from_axis_angle(&Unit::new_normalize(*up), delta_deg.to_radians())
+}
+
+/// Rotate one sample's accelerometer and gyroscope readings by `r`.
+pub fn rotate_sample(s: &mut ImuSample, r: &Rotation3<f64>) {
+    let a = r * Vector3::new(s.acc[0] as f64, s.acc[1] as f64, s.acc[2] as f64);
+    let g = r * Vector3::new(s.gyro[0] as f64, s.gyro[1] as f64, s.gyro[2] as f64);
+    s.acc = [a.x as f32, a.y as f32, a.z as f32];
+    s.gyro = [g.x as f32, g.y as f32, g.z as f32];
+}
+
+/// Apply a synthetic mounting of `delta_deg` to the samples: rotate every
+/// reading about the drive's mean specific force. A drive of mounting ψ
+/// becomes one of mounting ψ + δ. Returns false when there is no finite sample.
+pub fn rotate_samples(samples: &mut [ImuSample], delta_deg: f64) -> bool {
+    let Some(up) = mean_specific_force(samples) else { return false };
+    let r = rotation_about(&up, delta_deg);
+    for s in samples.iter_mut() {
+        rotate_sample(s, &r);
+    }
+    true
+}
+
+/// Rotate the samples by `first_deg` before `t_change_ns` and by `second_deg`
+/// from then on (a re-mount mid-drive), both about the drive's mean specific force.
+pub fn rotate_samples_with_change(
+    samples: &mut [ImuSample],
+    first_deg: f64,
+    second_deg: f64,
+    t_change_ns: u64,
+) -> bool {
+    let Some(up) = mean_specific_force(samples) else { return false };
+    let r1 = rotation_about(&up, first_deg);
+    let r2 = rotation_about(&up, second_deg);
+    for s in samples.iter_mut() {
+        let r = if s.t_ns < t_change_ns { &r1 } else { &r2 };
+        rotate_sample(s, r);
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_keeps_range() {
+        assert_eq!(wrap_deg(180.0), 180.0);
+        assert!((wrap_deg(-180.0) - 180.0).abs() < 1e-9);
+        assert!((wrap_deg(190.0) + 170.0).abs() < 1e-9);
+        assert!((wrap_deg(-370.0) + 10.0).abs() < 1e-9);
+        assert!((angle_diff_deg(179.0, -179.0) + 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn positive_rotation_is_counter_clockwise_about_up() {
+        // A forward specific force along x, z up: after +90° it points along +y.
+        let mut s = [ImuSample { acc: [1.0, 0.0, 9.8], ..Default::default() }];
+        let up = Vector3::new(0.0, 0.0, 1.0);
+        rotate_sample(&mut s[0], &rotation_about(&up, 90.0));
+        assert!(s[0].acc[0].abs() < 1e-6 && (s[0].acc[1] - 1.0).abs() < 1e-6);
+        // For a z-down sensor "up" is -z: +90° then maps x to -y (the sensor's y points right).
+        let mut d = ImuSample { acc: [1.0, 0.0, -9.8], ..Default::default() };
+        rotate_sample(&mut d, &rotation_about(&Vector3::new(0.0, 0.0, -1.0), 90.0));
+        assert!((d.acc[1] + 1.0).abs() < 1e-6);
+    }
+}

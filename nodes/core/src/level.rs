@@ -1,0 +1,181 @@
+//! Roll/pitch levelling with gravity (the convention's step 1), sample by sample.
+//!
+//! The up direction is tracked in the sensor frame by a gyro-propagated
+//! complementary filter with bias estimation (Mahony form): the gyroscope
+//! follows real changes of tilt (a re-mount, a grade), and the accelerometer
+//! pulls the estimate towards the mean specific force with a long time
+//! constant, so that the car's own accelerations are not followed. During the
+//! first `tau_s` seconds the gain falls as 1/(t + 1 s), which makes the
+//! estimate the running mean of the specific force direction.
+
+use nalgebra::Vector3;
+
+/// Parameters of the leveller.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LevelConfig {
+    /// Steady-state time constant of the accelerometer correction, seconds.
+    pub tau_s: f64,
+    /// Largest gyro bias the filter may estimate, rad/s.
+    pub max_bias_rad_s: f64,
+}
+
+impl Default for LevelConfig {
+    fn default() -> Self {
+        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05 }
+    }
+}
+
+/// One levelled sample.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Levelled {
+    /// Specific force in the levelled frame minus g (x', y', up), m/s².
+    pub acc: [f64; 3],
+    /// Angular rate in the levelled frame (bias removed), rad/s.
+    pub gyro: [f64; 3],
+    /// Roll, radians.
+    pub roll: f64,
+    /// Pitch, radians.
+    pub pitch: f64,
+}
+
+/// The levelling filter state.
+#[derive(Clone, Debug)]
+pub struct Leveler {
+    cfg: LevelConfig,
+    up: Vector3<f64>,
+    bias: Vector3<f64>,
+    g_mag: f64,
+    elapsed: f64,
+    initialised: bool,
+}
+
+impl Leveler {
+    /// A leveller that initialises on its first sample.
+    pub fn new(cfg: LevelConfig) -> Self {
+        Leveler { cfg, up: Vector3::z(), bias: Vector3::zeros(), g_mag: 9.80665, elapsed: 0.0, initialised: false }
+    }
+
+    /// The current up direction (unit) in the sensor frame.
+    pub fn up(&self) -> Vector3<f64> {
+        self.up
+    }
+
+    /// The current estimate of the gyro bias, rad/s.
+    pub fn gyro_bias(&self) -> Vector3<f64> {
+        self.bias
+    }
+
+    /// The levelled frame's axes (x', y', z') in sensor coordinates.
+    pub fn axes(&self) -> [Vector3<f64>; 3] {
+        level_axes(&self.up)
+    }
+
+    /// Update with one sample taken `dt` seconds after the previous one
+    /// (`dt` = 0 after a gap: no propagation) and return it levelled.
+    #[inline]
+    pub fn update(&mut self, acc: [f64; 3], gyro: [f64; 3], dt: f64) -> Levelled {
+        let a = Vector3::from(acc);
+        let w = Vector3::from(gyro);
+        let an = a.norm();
+        if !self.initialised {
+            if an > 1e-6 {
+                self.up = a / an;
+                self.g_mag = an;
+                self.initialised = true;
+            }
+        } else if dt > 0.0 && an > 1e-6 {
+            let m = a / an;
+            let kp = 1.0 / (self.elapsed + 1.0).min(self.cfg.tau_s);
+            let ki = 1.0 / (4.0 * self.cfg.tau_s * self.cfg.tau_s);
+            let e = m.cross(&self.up);
+            let w_eff = w - self.bias + e * kp;
+            let up = self.up + self.up.cross(&w_eff) * dt;
+            self.up = up.normalize();
+            self.bias -= e * (ki * dt);
+            let bn = self.bias.norm();
+            if bn > self.cfg.max_bias_rad_s {
+                self.bias *= self.cfg.max_bias_rad_s / bn;
+            }
+            self.g_mag += (an - self.g_mag) * (kp * dt).min(1.0);
+            self.elapsed += dt;
+        }
+        let [x, y, z] = level_axes(&self.up);
+        let wb = w - self.bias;
+        Levelled {
+            acc: [a.dot(&x), a.dot(&y), a.dot(&z) - self.g_mag],
+            gyro: [wb.dot(&x), wb.dot(&y), wb.dot(&z)],
+            roll: self.up.y.atan2(self.up.z),
+            pitch: (-self.up.x).atan2((self.up.y * self.up.y + self.up.z * self.up.z).sqrt()),
+        }
+    }
+}
+
+/// The convention's levelled axes for a unit `up` in sensor coordinates:
+/// x' = horizontal projection of the sensor x axis, y' = z' × x', z' = up.
+/// If the sensor x axis is (nearly) vertical, x' is taken as y'' × z' with
+/// y'' the projection of the sensor y axis.
+pub fn level_axes(up: &Vector3<f64>) -> [Vector3<f64>; 3] {
+    let ex = Vector3::x();
+    let px = ex - up * up.dot(&ex);
+    let x = if px.norm() > 1e-3 {
+        px.normalize()
+    } else {
+        let ey = Vector3::y();
+        (ey - up * up.dot(&ey)).normalize().cross(up)
+    };
+    let y = up.cross(&x);
+    [x, y, *up]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+
+    #[test]
+    fn axes_match_roll_pitch_rotation() {
+        for (roll, pitch) in [(0.0, 0.0), (0.3, -0.2), (3.0, 0.1), (-2.0, 0.5)] {
+            // Sensor-to-level rotation Ry(pitch)·Rx(roll).
+            let r = Rotation3::from_euler_angles(roll, pitch, 0.0);
+            let up = r.inverse() * Vector3::z();
+            let mut lv = Leveler::new(LevelConfig::default());
+            let out = lv.update([up.x * 9.8, up.y * 9.8, up.z * 9.8], [0.0; 3], 0.0);
+            assert!((out.roll - roll).abs() < 1e-9, "roll {} vs {roll}", out.roll);
+            assert!((out.pitch - pitch).abs() < 1e-9);
+            let [x, y, z] = level_axes(&up);
+            let m = r.matrix();
+            for (row, v) in [x, y, z].iter().enumerate() {
+                for c in 0..3 {
+                    assert!((m[(row, c)] - v[c]).abs() < 1e-9);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn follows_slow_tilt_with_gyro_not_accelerations() {
+        let mut lv = Leveler::new(LevelConfig::default());
+        let dt = 0.05;
+        // Two minutes at rest: the gain is at its steady state.
+        for _ in 0..2400 {
+            lv.update([0.0, 0.0, 9.8], [0.0; 3], dt);
+        }
+        // 4 s of 2 m/s² forward acceleration: the tilt estimate barely moves.
+        for _ in 0..80 {
+            lv.update([2.0, 0.0, 9.8], [0.0; 3], dt);
+        }
+        let tilt = lv.up().angle(&Vector3::z()).to_degrees();
+        assert!(tilt < 1.0, "followed the acceleration: {tilt}°");
+        // A re-mount: the sensor turns 20° about x over 2 s; gyro and gravity agree.
+        let steps = 40;
+        let rate = 20f64.to_radians() / (steps as f64 * dt);
+        for k in 1..=steps {
+            let ang = rate * dt * k as f64;
+            let g = Rotation3::from_axis_angle(&Vector3::x_axis(), -ang) * Vector3::new(0.0, 0.0, 9.8);
+            lv.update([g.x, g.y, g.z], [rate, 0.0, 0.0], dt);
+        }
+        let want = Rotation3::from_axis_angle(&Vector3::x_axis(), -20f64.to_radians()) * Vector3::z();
+        let err = lv.up().angle(&want).to_degrees();
+        assert!(err < 1.5, "did not follow the re-mount: {err}°");
+    }
+}

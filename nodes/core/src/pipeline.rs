@@ -1,0 +1,189 @@
+//! Stages and their composition. A stage is a struct with `push(input, out)`
+//! and no I/O. The offline tools chain them with function calls
+//! ([`Pipeline`]); the live nodes run one stage each over shared memory.
+
+use serde::{Deserialize, Serialize};
+
+use crate::estimator::{Classical, ClassicalConfig, Estimator};
+use crate::message::{ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_MOVING, RAW_FLAG_VALID, RAW_FLAG_WINDOW};
+use crate::preprocess::{PreprocessConfig, PreprocessStats, Preprocessor};
+use crate::smoother::{Smoother, SmootherConfig};
+use crate::window::{Motion, MotionConfig, Step, Windower};
+
+/// A pipeline stage: one input in, zero or more outputs appended to `out`.
+/// Implementations must not allocate per call once `out` has capacity.
+pub trait Stage {
+    /// Input message.
+    type In;
+    /// Output message.
+    type Out;
+    /// Process one input.
+    fn push(&mut self, input: &Self::In, out: &mut Vec<Self::Out>);
+}
+
+impl Stage for Preprocessor {
+    type In = ImuSample;
+    type Out = LevelSample;
+    fn push(&mut self, input: &ImuSample, out: &mut Vec<LevelSample>) {
+        Preprocessor::push(self, input, out)
+    }
+}
+
+/// Which estimator to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum EstimatorKind {
+    /// The classical, GNSS-free estimator.
+    #[default]
+    Classical,
+    /// The MountNet CNN (not available in this build yet).
+    Mountnet,
+}
+
+impl std::str::FromStr for EstimatorKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "classical" => Ok(EstimatorKind::Classical),
+            "mountnet" => Ok(EstimatorKind::Mountnet),
+            _ => Err(format!("unknown estimator '{s}', expected 'classical' or 'mountnet'")),
+        }
+    }
+}
+
+/// Every parameter of the stage chain.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PipelineConfig {
+    /// Preprocessing.
+    pub preprocess: PreprocessConfig,
+    /// Stationary detection.
+    pub motion: MotionConfig,
+    /// Which estimator.
+    pub estimator: EstimatorKind,
+    /// Classical estimator parameters.
+    pub classical: ClassicalConfig,
+    /// Smoother parameters.
+    pub smoother: SmootherConfig,
+}
+
+/// Build the configured estimator.
+pub fn make_estimator(cfg: &PipelineConfig) -> Result<Box<dyn Estimator>, String> {
+    match cfg.estimator {
+        EstimatorKind::Classical => Ok(Box::new(Classical::new(cfg.classical))),
+        EstimatorKind::Mountnet => Err("the 'mountnet' estimator is not in this build yet (issue 5); use --estimator classical".into()),
+    }
+}
+
+/// The inference stage: levelled samples in, one raw yaw per 0.5 s step out.
+pub struct InferStage {
+    windower: Windower,
+    estimator: Box<dyn Estimator>,
+    motion: MotionConfig,
+    seq: u64,
+}
+
+impl InferStage {
+    /// A stage around `estimator`.
+    pub fn new(estimator: Box<dyn Estimator>, motion: MotionConfig) -> Self {
+        InferStage { windower: Windower::new(), estimator, motion, seq: 0 }
+    }
+
+    /// The estimator's name.
+    pub fn estimator_name(&self) -> &'static str {
+        self.estimator.name()
+    }
+
+    /// Forget the learned alignment.
+    pub fn reset(&mut self) {
+        self.estimator.reset();
+    }
+}
+
+impl Stage for InferStage {
+    type In = LevelSample;
+    type Out = RawYaw;
+    fn push(&mut self, s: &LevelSample, out: &mut Vec<RawYaw>) {
+        let Some(step) = self.windower.push(s) else { return };
+        let mut raw = RawYaw { t_ns: s.t_ns, seq: self.seq, yaw_rad: f32::NAN, roll: s.roll, pitch: s.pitch, ..Default::default() };
+        self.seq += 1;
+        if step == Step::Full {
+            let w = self.windower.window();
+            let moving = Motion::of(w).is_moving(&self.motion);
+            let ev = self.estimator.update(w, moving);
+            raw.flags |= RAW_FLAG_WINDOW;
+            if moving {
+                raw.flags |= RAW_FLAG_MOVING;
+            }
+            if let Some(y) = ev.yaw_rad {
+                raw.flags |= RAW_FLAG_VALID;
+                raw.yaw_rad = y as f32;
+                raw.vector = [ev.vector[0] as f32, ev.vector[1] as f32];
+                raw.confidence = ev.confidence as f32;
+            }
+        }
+        out.push(raw);
+    }
+}
+
+impl Stage for Smoother {
+    type In = RawYaw;
+    type Out = YawEstimate;
+    fn push(&mut self, raw: &RawYaw, out: &mut Vec<YawEstimate>) {
+        out.push(self.update(raw));
+    }
+}
+
+/// The whole chain in one process: raw IMU in, smoothed estimates out.
+pub struct Pipeline {
+    pre: Preprocessor,
+    infer: InferStage,
+    smoother: Smoother,
+    level_buf: Vec<LevelSample>,
+    raw_buf: Vec<RawYaw>,
+}
+
+impl Pipeline {
+    /// Build the chain from `cfg`.
+    pub fn new(cfg: &PipelineConfig) -> Result<Self, String> {
+        Ok(Pipeline {
+            pre: Preprocessor::new(cfg.preprocess),
+            infer: InferStage::new(make_estimator(cfg)?, cfg.motion),
+            smoother: Smoother::new(cfg.smoother),
+            level_buf: Vec::with_capacity(64),
+            raw_buf: Vec::with_capacity(8),
+        })
+    }
+
+    /// Preprocessing counters (what was dropped and why).
+    pub fn stats(&self) -> &PreprocessStats {
+        self.pre.stats()
+    }
+
+    /// The estimator's name.
+    pub fn estimator_name(&self) -> &'static str {
+        self.infer.estimator_name()
+    }
+
+    /// Push one raw sample; estimates due are appended to `out`.
+    pub fn push(&mut self, s: &ImuSample, out: &mut Vec<YawEstimate>) {
+        self.level_buf.clear();
+        self.pre.push(s, &mut self.level_buf);
+        for l in &self.level_buf {
+            self.raw_buf.clear();
+            self.infer.push(l, &mut self.raw_buf);
+            for r in &self.raw_buf {
+                self.smoother.push(r, out);
+            }
+        }
+    }
+
+    /// Run a whole drive and return every step's estimate.
+    pub fn run(&mut self, samples: &[ImuSample]) -> Vec<YawEstimate> {
+        let mut out = Vec::with_capacity(samples.len() / 40 + 8);
+        for s in samples {
+            self.push(s, &mut out);
+        }
+        out
+    }
+}

@@ -1,0 +1,185 @@
+//! Windows of the paper's Algorithm 1: 5 s of 6 channels at 20 Hz (100 × 6),
+//! one every 0.5 s. A new segment (after a gap) starts filling from empty.
+
+use crate::message::LevelSample;
+
+/// Samples in a window (5 s at 20 Hz).
+pub const WINDOW_LEN: usize = 100;
+/// Samples between steps (0.5 s at 20 Hz).
+pub const STEP_LEN: usize = 10;
+/// Channels: acc x', y', z' then gyro x', y', z'.
+pub const CHANNELS: usize = 6;
+
+/// One window, oldest sample first.
+#[derive(Clone, Debug)]
+pub struct Window {
+    /// Time of the newest sample.
+    pub t_ns: u64,
+    /// Sequence number of the newest sample.
+    pub seq: u64,
+    /// The samples, oldest first.
+    pub data: [[f32; CHANNELS]; WINDOW_LEN],
+    /// How many of the newest samples were not in any earlier window
+    /// (100 for the first window of a segment, 10 after).
+    pub new_samples: usize,
+    /// Roll at the newest sample, radians.
+    pub roll: f32,
+    /// Pitch at the newest sample, radians.
+    pub pitch: f32,
+    /// Segment id.
+    pub segment: u32,
+}
+
+impl Default for Window {
+    fn default() -> Self {
+        Window { t_ns: 0, seq: 0, data: [[0.0; CHANNELS]; WINDOW_LEN], new_samples: 0, roll: 0.0, pitch: 0.0, segment: 0 }
+    }
+}
+
+impl Window {
+    /// The samples not seen in any earlier window.
+    pub fn fresh(&self) -> &[[f32; CHANNELS]] {
+        &self.data[WINDOW_LEN - self.new_samples..]
+    }
+}
+
+/// What a step carries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Step {
+    /// A step without a full window (the segment is younger than 5 s).
+    WarmingUp,
+    /// A full window is ready in [`Windower::window`].
+    Full,
+}
+
+/// Cuts the levelled stream into windows; allocation-free.
+#[derive(Clone, Debug)]
+pub struct Windower {
+    ring: [[f32; CHANNELS]; WINDOW_LEN],
+    head: usize,
+    in_segment: usize,
+    segment: Option<u32>,
+    full_emitted: bool,
+    window: Window,
+}
+
+impl Default for Windower {
+    fn default() -> Self {
+        Windower { ring: [[0.0; CHANNELS]; WINDOW_LEN], head: 0, in_segment: 0, segment: None, full_emitted: false, window: Window::default() }
+    }
+}
+
+impl Windower {
+    /// A new windower.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The latest full window.
+    pub fn window(&self) -> &Window {
+        &self.window
+    }
+
+    /// Push one levelled sample; every 10th sample of a segment is a step.
+    pub fn push(&mut self, s: &LevelSample) -> Option<Step> {
+        if self.segment != Some(s.segment) {
+            self.segment = Some(s.segment);
+            self.in_segment = 0;
+            self.head = 0;
+            self.full_emitted = false;
+        }
+        self.ring[self.head] = [s.acc[0], s.acc[1], s.acc[2], s.gyro[0], s.gyro[1], s.gyro[2]];
+        self.head = (self.head + 1) % WINDOW_LEN;
+        self.in_segment += 1;
+        if self.in_segment % STEP_LEN != 0 {
+            return None;
+        }
+        if self.in_segment < WINDOW_LEN {
+            return Some(Step::WarmingUp);
+        }
+        let w = &mut self.window;
+        for i in 0..WINDOW_LEN {
+            w.data[i] = self.ring[(self.head + i) % WINDOW_LEN];
+        }
+        w.t_ns = s.t_ns;
+        w.seq = s.seq;
+        w.roll = s.roll;
+        w.pitch = s.pitch;
+        w.segment = s.segment;
+        w.new_samples = if self.full_emitted { STEP_LEN } else { WINDOW_LEN };
+        self.full_emitted = true;
+        Some(Step::Full)
+    }
+}
+
+/// Motion statistics of a window, used to tell stationary from moving.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Motion {
+    /// RMS of the angular rate norm, rad/s.
+    pub gyro_rms: f64,
+    /// Standard deviation of the horizontal specific force (both axes), m/s².
+    pub acc_h_std: f64,
+}
+
+/// Thresholds for [`Motion::is_moving`].
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct MotionConfig {
+    /// Moving if the gyro RMS exceeds this, rad/s.
+    pub gyro_rms_rad_s: f64,
+    /// Moving if the horizontal specific-force deviation exceeds this, m/s².
+    pub acc_h_std_m_s2: f64,
+}
+
+impl Default for MotionConfig {
+    fn default() -> Self {
+        MotionConfig { gyro_rms_rad_s: 0.02, acc_h_std_m_s2: 0.12 }
+    }
+}
+
+impl Motion {
+    /// Compute the statistics of a window.
+    pub fn of(w: &Window) -> Motion {
+        let n = WINDOW_LEN as f64;
+        let (mut g2, mut sx, mut sy, mut sxx, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for s in &w.data {
+            g2 += (s[3] * s[3] + s[4] * s[4] + s[5] * s[5]) as f64;
+            let (x, y) = (s[0] as f64, s[1] as f64);
+            sx += x;
+            sy += y;
+            sxx += x * x;
+            syy += y * y;
+        }
+        let var = (sxx / n - (sx / n).powi(2)) + (syy / n - (sy / n).powi(2));
+        Motion { gyro_rms: (g2 / n).sqrt(), acc_h_std: var.max(0.0).sqrt() }
+    }
+
+    /// Whether the vehicle moved during the window.
+    pub fn is_moving(&self, cfg: &MotionConfig) -> bool {
+        self.gyro_rms > cfg.gyro_rms_rad_s || self.acc_h_std > cfg.acc_h_std_m_s2
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steps_every_half_second_windows_after_five() {
+        let mut w = Windower::new();
+        let mut steps = Vec::new();
+        for i in 0..250u64 {
+            let s = LevelSample { t_ns: i * 50_000_000, seq: i, acc: [i as f32, 0.0, 0.0], ..Default::default() };
+            if let Some(st) = w.push(&s) {
+                steps.push((i, st, w.window().new_samples, w.window().data[0][0]));
+            }
+        }
+        assert_eq!(steps.len(), 25);
+        assert!(steps[..9].iter().all(|s| s.1 == Step::WarmingUp));
+        assert_eq!(steps[9], (99, Step::Full, 100, 0.0));
+        assert_eq!(steps[10], (109, Step::Full, 10, 10.0));
+        // A new segment refills from empty.
+        let s = LevelSample { t_ns: 1, seq: 250, segment: 1, ..Default::default() };
+        assert_eq!(w.push(&s), None);
+    }
+}

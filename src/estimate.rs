@@ -1,0 +1,159 @@
+//! `mountnet estimate`: the yaw mounting angle over time for one drive.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+use mountnet_core::convention::{rotate_samples, wrap_deg};
+use mountnet_core::drive::Drive;
+use mountnet_core::eval::{to_trace, TraceStep};
+use mountnet_core::mcap_io::read_drive;
+use mountnet_core::pipeline::{EstimatorKind, Pipeline, PipelineConfig};
+use mountnet_core::preprocess::PreprocessStats;
+use mountnet_core::window::WINDOW_LEN;
+use serde::Serialize;
+
+use crate::csv_args::CsvArgs;
+
+/// Estimate the yaw mounting angle over time for one drive (CSV or MCAP).
+#[derive(Args, Debug)]
+pub struct EstimateArgs {
+    /// The drive: a CSV log or an MCAP recording.
+    pub file: PathBuf,
+    /// Estimator: classical or mountnet.
+    #[arg(long, default_value = "classical")]
+    pub estimator: EstimatorKind,
+    /// Apply a synthetic mounting: rotate every reading by D degrees about up.
+    #[arg(long, value_name = "D", allow_hyphen_values = true)]
+    pub rotate_deg: Option<f64>,
+    /// Print one JSON object per line, one per 0.5 s step.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub csv: CsvArgs,
+}
+
+/// One line of `--json` output. This format is a contract: keep it stable.
+#[derive(Serialize)]
+struct JsonLine {
+    t_s: f64,
+    raw_deg: Option<f64>,
+    yaw_deg: Option<f64>,
+    state: &'static str,
+}
+
+fn round(x: f64, digits: i32) -> f64 {
+    let k = 10f64.powi(digits);
+    (x * k).round() / k
+}
+
+/// Read a drive and check it is long enough for at least one window.
+pub fn load_drive(path: &Path, csv: &CsvArgs) -> anyhow::Result<Drive> {
+    let drive = read_drive(path, &csv.options()?)?;
+    let min_s = WINDOW_LEN as f64 / 20.0;
+    anyhow::ensure!(
+        drive.duration_s() >= min_s,
+        "{}: drive too short: {:.2} s of data, need at least {min_s} s for one window",
+        path.display(),
+        drive.duration_s()
+    );
+    Ok(drive)
+}
+
+/// Describe what the preprocessor dropped.
+pub fn describe_drops(s: &PreprocessStats) -> String {
+    let mut parts = vec![
+        format!("{} non-finite", s.dropped_nonfinite),
+        format!("{} repeated or backwards timestamps", s.dropped_time),
+    ];
+    if s.seq_missing > 0 {
+        parts.push(format!("{} missing sequence numbers", s.seq_missing));
+    }
+    let gaps = format!(
+        "{} gap{} over 0.2 s (longest {:.2} s, not interpolated)",
+        s.gaps,
+        if s.gaps == 1 { "" } else { "s" },
+        s.max_gap_ns as f64 * 1e-9
+    );
+    format!("dropped {} of {} samples: {}; {}", s.received - s.accepted, s.received, parts.join(", "), gaps)
+}
+
+/// Time after which the estimate stays within `tol` degrees of its final value.
+fn settle_time(steps: &[TraceStep], tol: f64) -> Option<f64> {
+    let fin = steps.last()?.yaw_deg?;
+    let mut t = None;
+    for s in steps.iter().rev() {
+        match s.yaw_deg {
+            Some(y) if wrap_deg(y - fin).abs() < tol => t = Some(s.t_s),
+            _ => break,
+        }
+    }
+    t
+}
+
+/// Run the command.
+pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
+    let mut drive = load_drive(&a.file, &a.csv)?;
+    if let Some(d) = a.rotate_deg {
+        anyhow::ensure!(d.is_finite(), "--rotate-deg must be a finite number");
+        anyhow::ensure!(rotate_samples(&mut drive.samples, d), "{}: no finite sample to rotate", a.file.display());
+    }
+    let cfg = PipelineConfig { estimator: a.estimator, ..PipelineConfig::default() };
+    let mut pipeline = Pipeline::new(&cfg).map_err(anyhow::Error::msg)?;
+    let est = pipeline.run(&drive.samples);
+    let t0 = drive.samples.iter().map(|s| s.t_ns).min().unwrap_or(0);
+    let truth = drive.meta.base_mount_deg().map(|b| wrap_deg(b + a.rotate_deg.unwrap_or(0.0)));
+    let steps = to_trace(&est, t0, |_| truth.unwrap_or(f64::NAN));
+    let stats = *pipeline.stats();
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    if a.json {
+        for s in &steps {
+            let line = JsonLine {
+                t_s: round(s.t_s, 3),
+                raw_deg: s.raw_deg.map(|v| round(v, 3)),
+                yaw_deg: s.yaw_deg.map(|v| round(v, 3)),
+                state: s.state.as_str(),
+            };
+            serde_json::to_writer(&mut out, &line)?;
+            writeln!(out)?;
+        }
+        out.flush().context("writing to stdout")?;
+        eprintln!("{}", describe_drops(&stats));
+        return Ok(());
+    }
+    let m = &drive.meta;
+    writeln!(out, "drive:      {} ({} samples, {:.1} s, ~{:.0} Hz{})", m.name, drive.samples.len(), drive.duration_s(), pipeline_rate(&drive), if m.source.is_empty() { String::new() } else { format!(", {}", m.source) })?;
+    writeln!(out, "estimator:  {}", pipeline.estimator_name())?;
+    if let Some(d) = a.rotate_deg {
+        writeln!(out, "rotation:   {d:+.1}° applied (synthetic mounting)")?;
+    }
+    match steps.last() {
+        Some(last) => match last.yaw_deg {
+            Some(y) => {
+                writeln!(out, "final yaw:  {y:+.1}° (state {}, confidence {:.2}, at t = {:.1} s)", last.state.as_str(), last.confidence, last.t_s)?;
+                match (settle_time(&steps, 2.0), settle_time(&steps, 5.0)) {
+                    (Some(t2), Some(t5)) => writeln!(out, "converged:  within 5° of the final value from t = {t5:.1} s, within 2° from t = {t2:.1} s")?,
+                    _ => {}
+                }
+                if let Some(tr) = truth {
+                    let err = wrap_deg(y - tr);
+                    writeln!(out, "truth:      {tr:+.1}° ({}), final error {err:+.1}°", if m.mount_known { "known mounting" } else { "reference mounting" })?;
+                }
+            }
+            None => writeln!(out, "final yaw:  none: the drive never gave enough information (state {})", last.state.as_str())?,
+        },
+        None => writeln!(out, "final yaw:  none: no step was produced")?,
+    }
+    let moving = steps.iter().filter(|s| s.state == mountnet_core::message::EstimateState::Tracking).count();
+    let stationary = steps.iter().filter(|s| s.state == mountnet_core::message::EstimateState::Stationary).count();
+    writeln!(out, "steps:      {} ({} tracking, {} stationary)", steps.len(), moving, stationary)?;
+    writeln!(out, "input:      {}", describe_drops(&stats))?;
+    out.flush()?;
+    Ok(())
+}
+
+fn pipeline_rate(d: &Drive) -> f64 {
+    if d.duration_s() > 0.0 { (d.samples.len().saturating_sub(1)) as f64 / d.duration_s() } else { 0.0 }
+}

@@ -1,0 +1,233 @@
+//! `mountnet eval`: the paper's protocol over a folder of drives.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use mountnet_core::convention::angle_diff_deg;
+use mountnet_core::eval::{error_curve, fnv1a, run_drive, summarise, summarise_change, ChangeSummary, Run, Summary};
+use mountnet_core::pipeline::{EstimatorKind, PipelineConfig};
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+
+use crate::csv_args::CsvArgs;
+use crate::estimate::load_drive;
+
+/// Evaluate an estimator with the paper's protocol: every drive of DIR with a
+/// known or reference mounting gets K seeded rotations in [−90°, 90°] and a
+/// mid-drive change; prints Table 1, writes JSON and PNG plots.
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// Folder of drives (CSV or MCAP, searched recursively; a manifest.json gives mountings).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Estimator: classical or mountnet.
+    #[arg(long, default_value = "classical")]
+    pub estimator: EstimatorKind,
+    /// Seed of the rotations.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Constant rotations per drive.
+    #[arg(long, default_value_t = 5)]
+    pub rotations: usize,
+    /// Output folder for eval.json and the plots.
+    #[arg(long, default_value = "out/eval")]
+    pub out: PathBuf,
+    /// Skip drive plots (faster).
+    #[arg(long)]
+    pub no_plots: bool,
+    #[command(flatten)]
+    pub csv: CsvArgs,
+}
+
+/// Per-drive result line.
+#[derive(Serialize)]
+struct DriveRow {
+    drive: String,
+    group: String,
+    duration_s: f64,
+    base_deg: f64,
+    mount_known: bool,
+    mae: f64,
+    final_abs_err_mean: f64,
+    worst_final_abs_err: f64,
+}
+
+#[derive(Serialize)]
+struct Report {
+    estimator: String,
+    seed: u64,
+    rotations: usize,
+    data: String,
+    drives: usize,
+    skipped: Vec<String>,
+    overall: Summary,
+    by_group: BTreeMap<String, Summary>,
+    change: ChangeSummary,
+    per_drive: Vec<DriveRow>,
+    error_curve: Vec<mountnet_core::eval::AtTime>,
+}
+
+fn find_drives(dir: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
+    let rd = std::fs::read_dir(dir).with_context(|| format!("{}: cannot read folder", dir.display()))?;
+    let mut entries: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            find_drives(&p, out)?;
+        } else if matches!(p.extension().and_then(|e| e.to_str()), Some("csv" | "mcap")) {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+/// Run the command.
+pub fn run(a: EvalArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.data.is_dir(), "{}: not a folder", a.data.display());
+    let mut files = Vec::new();
+    find_drives(&a.data, &mut files)?;
+    anyhow::ensure!(!files.is_empty(), "{}: no .csv or .mcap drive found", a.data.display());
+    let cfg = PipelineConfig { estimator: a.estimator, ..PipelineConfig::default() };
+    mountnet_core::pipeline::make_estimator(&cfg).map_err(anyhow::Error::msg)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("{}: cannot create", a.out.display()))?;
+
+    let bar = ProgressBar::new(files.len() as u64);
+    bar.set_style(ProgressStyle::with_template("{spinner} eval [{bar:30}] {pos}/{len} drives {msg} ({elapsed})").unwrap().progress_chars("=> "));
+    let mut runs: Vec<Run> = Vec::new();
+    let mut change_runs: Vec<Run> = Vec::new();
+    let mut skipped = Vec::new();
+    let mut rows = Vec::new();
+    let mut n_drives = 0;
+    for f in &files {
+        let name = f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        bar.set_message(name.clone());
+        let drive = load_drive(f, &a.csv)?;
+        let Some(base) = drive.meta.base_mount_deg() else {
+            skipped.push(format!("{}: no known or reference mounting", f.display()));
+            bar.inc(1);
+            continue;
+        };
+        n_drives += 1;
+        let group = f.parent().and_then(|p| p.file_name()).map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed ^ fnv1a(&name));
+        let mut drive_runs = Vec::new();
+        for _ in 0..a.rotations {
+            let rot: f64 = rng.gen_range(-90.0..=90.0);
+            drive_runs.push(run_drive(&drive, &group, base, rot, None, &cfg).map_err(anyhow::Error::msg)?);
+        }
+        // Mid-drive change: a second rotation at least 30° away, at half the drive.
+        let first: f64 = rng.gen_range(-90.0..=90.0);
+        let second = loop {
+            let s: f64 = rng.gen_range(-90.0..=90.0);
+            if (s - first).abs() >= 30.0 {
+                break s;
+            }
+        };
+        let half = drive.duration_s() / 2.0;
+        if half >= 15.0 {
+            change_runs.push(run_drive(&drive, &group, base, first, Some((half, second)), &cfg).map_err(anyhow::Error::msg)?);
+        }
+        let errs: Vec<f64> = drive_runs.iter().flat_map(|r| r.steps.iter().filter_map(|s| s.err())).collect();
+        let finals: Vec<f64> = drive_runs.iter().map(|r| r.steps.last().and_then(|s| s.err()).unwrap_or(180.0)).collect();
+        rows.push(DriveRow {
+            drive: name,
+            group,
+            duration_s: drive.duration_s(),
+            base_deg: base,
+            mount_known: drive.meta.mount_known,
+            mae: if errs.is_empty() { f64::NAN } else { errs.iter().sum::<f64>() / errs.len() as f64 },
+            final_abs_err_mean: finals.iter().sum::<f64>() / finals.len().max(1) as f64,
+            worst_final_abs_err: finals.iter().copied().fold(0.0, f64::max),
+        });
+        if !a.no_plots {
+            if let Some(r) = drive_runs.first() {
+                let p = a.out.join("drives").join(format!("{}.png", r.drive));
+                crate::plot::drive_plot(r, &p)?;
+            }
+            if let Some(r) = change_runs.last().filter(|r| r.drive == drive.meta.name) {
+                let p = a.out.join("drives").join(format!("{}_change.png", r.drive));
+                crate::plot::drive_plot(r, &p)?;
+            }
+        }
+        runs.extend(drive_runs);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    anyhow::ensure!(!runs.is_empty(), "{}: no drive has a known or reference mounting", a.data.display());
+
+    let all: Vec<&Run> = runs.iter().collect();
+    let overall = summarise(&all);
+    let mut by_group = BTreeMap::new();
+    let groups: std::collections::BTreeSet<String> = runs.iter().map(|r| r.group.clone()).collect();
+    for g in &groups {
+        let rs: Vec<&Run> = runs.iter().filter(|r| &r.group == g).collect();
+        by_group.insert(g.clone(), summarise(&rs));
+    }
+    let change = summarise_change(&change_runs.iter().collect::<Vec<_>>());
+    let curve = error_curve(&runs, 120.0);
+    let report = Report {
+        estimator: format!("{:?}", a.estimator).to_lowercase(),
+        seed: a.seed,
+        rotations: a.rotations,
+        data: a.data.display().to_string(),
+        drives: n_drives,
+        skipped,
+        overall,
+        by_group,
+        change,
+        per_drive: rows,
+        error_curve: curve,
+    };
+    print_report(&report);
+    let json_path = a.out.join("eval.json");
+    std::fs::write(&json_path, serde_json::to_string_pretty(&report)?).with_context(|| format!("{}: cannot write", json_path.display()))?;
+    if !a.no_plots {
+        crate::plot::error_curve_plot(&report.error_curve, &report.estimator, &a.out.join("error_vs_time.png"))?;
+    }
+    eprintln!("wrote {}{}", json_path.display(), if a.no_plots { String::new() } else { format!(", {}/error_vs_time.png and {}/drives/*.png", a.out.display(), a.out.display()) });
+    let _ = angle_diff_deg;
+    Ok(())
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.1}")).unwrap_or_else(|| "never".into())
+}
+
+fn print_summary_rows(name: &str, s: &Summary) {
+    let at: Vec<String> = s.at.iter().map(|a| if a.n > 0 { format!("{:5.1}", a.mean) } else { "    -".into() }).collect();
+    println!(
+        "{name:<10} {:>4} | {:6.2} {:6.2} | {:6.2} {:6.2} | {:6.2} {:6.2} | {} | {:>6} {:>4.0}% | {:>6} {:>4.0}%",
+        s.runs,
+        s.raw.mae, s.raw.rmse,
+        s.smoothed.mae, s.smoothed.rmse,
+        s.smoothed_after_60s.mae, s.smoothed_after_60s.rmse,
+        at.join(" "),
+        fmt_opt(s.under_4deg.median_s), s.under_4deg.fraction * 100.0,
+        fmt_opt(s.under_8deg.median_s), s.under_8deg.fraction * 100.0,
+    );
+}
+
+fn print_report(r: &Report) {
+    println!("estimator {} · {} drives · {} rotations each · seed {}", r.estimator, r.drives, r.rotations, r.seed);
+    println!("{:<10} {:>4} | {:^13} | {:^13} | {:^13} | {:^23} | {:^12} | {:^12}", "", "runs", "raw", "smoothed", "smooth t>60s", "error at 5/10/20/30 s", "stay <4° med", "stay <8° med");
+    println!("{:<10} {:>4} | {:>6} {:>6} | {:>6} {:>6} | {:>6} {:>6} | {:23} | {:>12} | {:>12}", "", "", "MAE", "RMSE", "MAE", "RMSE", "MAE", "RMSE", "", "(reached)", "(reached)");
+    print_summary_rows("all", &r.overall);
+    for (g, s) in &r.by_group {
+        print_summary_rows(g, s);
+    }
+    let c = &r.change;
+    println!(
+        "mid-drive change ({} runs, ≥30°): back under 8° after median {} s ({:.0}% recovered), MAE after change {:.2}°",
+        c.runs, fmt_opt(c.back_under_8deg.median_s), c.back_under_8deg.fraction * 100.0, c.after_change.mae
+    );
+    println!("per drive (MAE of smoothed, mean |final error|, worst |final error|):");
+    for d in &r.per_drive {
+        println!("  {:<42} {:>7.1} s  MAE {:6.2}°  final {:6.2}°  worst {:6.2}°", d.drive, d.duration_s, d.mae, d.final_abs_err_mean, d.worst_final_abs_err);
+    }
+    for s in &r.skipped {
+        println!("skipped {s}");
+    }
+}

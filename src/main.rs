@@ -1,0 +1,53 @@
+//! `mountnet`: the yaw mounting angle of an IMU in a car, from the IMU alone.
+//!
+//! Offline commands run the stage code of `mountnet-core` in one process.
+
+mod csv_args;
+mod estimate;
+mod eval_cmd;
+mod import;
+mod plot;
+
+use clap::{Parser, Subcommand};
+
+/// Tell how an IMU is mounted in a car (yaw mounting angle), from the IMU alone.
+#[derive(Parser, Debug)]
+#[command(name = "mountnet", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Estimate the yaw mounting angle over time for one drive (CSV or MCAP).
+    Estimate(estimate::EstimateArgs),
+    /// Evaluate an estimator with the paper's protocol over a folder of drives.
+    Eval(eval_cmd::EvalArgs),
+    /// Convert a CSV drive into the project's MCAP drive format.
+    Import(import::ImportArgs),
+}
+
+fn main() {
+    // Never show a panic backtrace to a user: report one line and exit non-zero.
+    std::panic::set_hook(Box::new(|info| {
+        let msg = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown".into());
+        let loc = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
+        eprintln!("error: internal error{loc}: {msg} (please report this)");
+    }));
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Estimate(a) => estimate::run(a),
+        Command::Eval(a) => eval_cmd::run(a),
+        Command::Import(a) => import::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

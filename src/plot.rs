@@ -1,0 +1,100 @@
+//! PNG plots with plotters: error vs time (the paper's Fig. 11) and
+//! estimate vs truth per drive.
+
+use std::path::Path;
+
+use anyhow::Context;
+use mountnet_core::eval::{AtTime, Run};
+use plotters::prelude::*;
+use plotters::style::{register_font, FontStyle};
+
+static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+
+fn ensure_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+fn prepare(path: &Path) -> anyhow::Result<()> {
+    ensure_font();
+    if let Some(d) = path.parent() {
+        std::fs::create_dir_all(d).with_context(|| format!("{}: cannot create", d.display()))?;
+    }
+    Ok(())
+}
+
+fn plot_err(e: impl std::fmt::Display, path: &Path) -> anyhow::Error {
+    anyhow::anyhow!("{}: cannot draw plot: {e}", path.display())
+}
+
+/// Mean error vs time with a ±1 std band.
+pub fn error_curve_plot(curve: &[AtTime], estimator: &str, path: &Path) -> anyhow::Result<()> {
+    prepare(path)?;
+    let pts: Vec<&AtTime> = curve.iter().filter(|a| a.n > 0 && a.mean.is_finite()).collect();
+    let t_max = pts.last().map(|a| a.t_s).unwrap_or(10.0).max(10.0);
+    let y_max = pts.iter().map(|a| a.mean + a.std).fold(10.0, f64::max).min(120.0);
+    let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(e, path))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{estimator}: smoothed |error| vs time (mean ± 1 std)"), ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_max, 0.0..y_max)
+        .map_err(|e| plot_err(e, path))?;
+    chart.configure_mesh().x_desc("time since start (s)").y_desc("|error| (deg)").draw().map_err(|e| plot_err(e, path))?;
+    let mut band: Vec<(f64, f64)> = pts.iter().map(|a| (a.t_s, a.mean + a.std)).collect();
+    band.extend(pts.iter().rev().map(|a| (a.t_s, (a.mean - a.std).max(0.0))));
+    chart.draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2)))).map_err(|e| plot_err(e, path))?;
+    chart
+        .draw_series(LineSeries::new(pts.iter().map(|a| (a.t_s, a.mean)), BLUE.stroke_width(2)))
+        .map_err(|e| plot_err(e, path))?
+        .label("mean |error|")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    for (thr, c) in [(4.0, GREEN), (8.0, RED)] {
+        chart.draw_series(LineSeries::new(vec![(0.0, thr), (t_max, thr)], c.mix(0.6))).map_err(|e| plot_err(e, path))?
+            .label(format!("{thr}°"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| plot_err(e, path))?;
+    root.present().map_err(|e| plot_err(e, path))?;
+    Ok(())
+}
+
+/// Raw output, smoothed estimate and truth over time for one run.
+pub fn drive_plot(run: &Run, path: &Path) -> anyhow::Result<()> {
+    prepare(path)?;
+    let t_max = run.steps.last().map(|s| s.t_s).unwrap_or(10.0).max(10.0);
+    let root = BitMapBackend::new(path, (900, 450)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(e, path))?;
+    let title = match run.change {
+        Some((t, second)) => format!("{}: {:+.1}° then {:+.1}° at {:.0} s", run.drive, run.rotation_deg, second, t),
+        None => format!("{}: rotation {:+.1}°", run.drive, run.rotation_deg),
+    };
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_max, -180.0..180.0)
+        .map_err(|e| plot_err(e, path))?;
+    chart.configure_mesh().x_desc("time (s)").y_desc("yaw mounting (deg)").draw().map_err(|e| plot_err(e, path))?;
+    let raw: Vec<(f64, f64)> = run.steps.iter().filter_map(|s| s.raw_deg.map(|y| (s.t_s, y))).collect();
+    chart.draw_series(raw.iter().map(|&p| Circle::new(p, 2, RGBColor(150, 150, 150).filled()))).map_err(|e| plot_err(e, path))?
+        .label("raw")
+        .legend(|(x, y)| Circle::new((x + 10, y), 3, RGBColor(150, 150, 150).filled()));
+    chart
+        .draw_series(LineSeries::new(run.steps.iter().map(|s| (s.t_s, s.truth_deg)), BLACK.stroke_width(2)))
+        .map_err(|e| plot_err(e, path))?
+        .label("truth")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+    let est: Vec<(f64, f64)> = run.steps.iter().filter_map(|s| s.yaw_deg.map(|y| (s.t_s, y))).collect();
+    chart.draw_series(LineSeries::new(est, BLUE.stroke_width(2))).map_err(|e| plot_err(e, path))?
+        .label("smoothed")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| plot_err(e, path))?;
+    root.present().map_err(|e| plot_err(e, path))?;
+    Ok(())
+}
