@@ -10,10 +10,10 @@ pub struct CsvArgs {
     #[arg(long, default_value = "t_s", help_heading = "CSV input")]
     pub time_col: String,
     /// Accelerometer x,y,z column names.
-    #[arg(long, value_delimiter = ',', num_args = 3, default_value = "acc_x_m_s2,acc_y_m_s2,acc_z_m_s2", help_heading = "CSV input")]
+    #[arg(long, value_delimiter = ',', default_value = "acc_x_m_s2,acc_y_m_s2,acc_z_m_s2", help_heading = "CSV input")]
     pub acc_cols: Vec<String>,
     /// Gyroscope x,y,z column names.
-    #[arg(long, value_delimiter = ',', num_args = 3, default_value = "gyro_x_rad_s,gyro_y_rad_s,gyro_z_rad_s", help_heading = "CSV input")]
+    #[arg(long, value_delimiter = ',', default_value = "gyro_x_rad_s,gyro_y_rad_s,gyro_z_rad_s", help_heading = "CSV input")]
     pub gyro_cols: Vec<String>,
     /// Reference speed column (m/s; optional, never used by the estimators).
     #[arg(long, default_value = "speed_m_s", help_heading = "CSV input")]

@@ -104,7 +104,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     for f in &files {
         let name = f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         bar.set_message(name.clone());
-        let drive = load_drive(f, &a.csv)?;
+        let mut drive = load_drive(f, &a.csv)?;
+        drive.meta.name = name.clone();
         let Some(base) = drive.meta.base_mount_deg() else {
             skipped.push(format!("{}: no known or reference mounting", f.display()));
             bar.inc(1);

@@ -1,0 +1,252 @@
+//! The `mountnet` command line: the JSON contract of `estimate`, the sign
+//! convention end to end, import round trips and the bad-input errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn recording(name: &str) -> PathBuf {
+    root().join("recordings").join(name)
+}
+
+const CLEAN: &str = "kitti_2011_10_03_drive_0047.mcap";
+const GLITCHY: &str = "kitti_2011_09_26_drive_0029.mcap";
+
+fn mountnet(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_mountnet")).args(args).output().expect("run mountnet")
+}
+
+fn tmpdir(tag: &str) -> PathBuf {
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos();
+    let d = std::env::temp_dir().join(format!("mountnet-cli-{tag}-{}-{nanos}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn json_lines(out: &Output) -> Vec<serde_json::Value> {
+    assert!(out.status.success(), "failed: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout.clone())
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON: {l}: {e}")))
+        .collect()
+}
+
+fn final_yaw(lines: &[serde_json::Value]) -> f64 {
+    lines.last().unwrap()["yaw_deg"].as_f64().expect("a final estimate")
+}
+
+fn wrap(d: f64) -> f64 {
+    let mut x = d % 360.0;
+    if x > 180.0 {
+        x -= 360.0;
+    } else if x <= -180.0 {
+        x += 360.0;
+    }
+    x
+}
+
+#[test]
+fn json_contract_one_object_per_half_second() {
+    let f = recording(CLEAN);
+    let lines = json_lines(&mountnet(&["estimate", f.to_str().unwrap(), "--json"]));
+    // 87.3 s of data: one step every 0.5 s.
+    assert!((170..=176).contains(&lines.len()), "{} lines", lines.len());
+    let mut prev_t: Option<f64> = None;
+    for l in &lines {
+        let obj = l.as_object().unwrap();
+        let keys: Vec<&str> = obj.keys().map(|k| k.as_str()).collect();
+        let mut sorted = keys.clone();
+        sorted.sort();
+        assert_eq!(sorted, ["raw_deg", "state", "t_s", "yaw_deg"], "keys {keys:?}");
+        let t = obj["t_s"].as_f64().unwrap();
+        if let Some(p) = prev_t {
+            assert!((t - p - 0.5).abs() < 1e-6, "step {p} -> {t}");
+        }
+        prev_t = Some(t);
+        let state = obj["state"].as_str().unwrap();
+        assert!(["warming_up", "tracking", "stationary"].contains(&state), "state {state}");
+        for k in ["raw_deg", "yaw_deg"] {
+            if let Some(v) = obj[k].as_f64() {
+                assert!(v > -180.0 && v <= 180.0, "{k} {v} outside (-180, 180]");
+            } else {
+                assert!(obj[k].is_null());
+            }
+        }
+    }
+    // The first 5 s warm up without an estimate; then it tracks.
+    for l in &lines[..9] {
+        assert_eq!(l["state"], "warming_up");
+        assert!(l["yaw_deg"].is_null() && l["raw_deg"].is_null());
+    }
+    assert!(lines.iter().any(|l| l["state"] == "tracking"));
+    // The known mounting is 0: the classical estimate ends near it.
+    assert!(final_yaw(&lines).abs() < 5.0, "final {}", final_yaw(&lines));
+}
+
+#[test]
+fn rotating_by_plus_30_moves_the_estimate_by_plus_30() {
+    let f = recording(CLEAN);
+    let f = f.to_str().unwrap();
+    let base = final_yaw(&json_lines(&mountnet(&["estimate", f, "--json"])));
+    for d in [30.0, -75.0, 150.0] {
+        let ds = format!("{d}");
+        let y = final_yaw(&json_lines(&mountnet(&["estimate", f, "--json", "--rotate-deg", &ds])));
+        let moved = wrap(y - base);
+        assert!((moved - d).abs() < 1.0, "rotate {d}: moved by {moved}");
+    }
+}
+
+#[test]
+fn summary_reports_angle_convergence_and_drops() {
+    let f = recording(GLITCHY);
+    let out = mountnet(&["estimate", f.to_str().unwrap()]);
+    assert!(out.status.success());
+    let s = String::from_utf8(out.stdout).unwrap();
+    assert!(s.contains("final yaw:"), "{s}");
+    assert!(s.contains("converged:"), "{s}");
+    assert!(s.contains("repeated or backwards timestamps"), "{s}");
+    assert!(s.contains("1 gap over 0.2 s"), "{s}");
+}
+
+#[test]
+fn import_then_estimate_gives_the_same_numbers_as_the_csv() {
+    let d = tmpdir("import");
+    // Export a recording to CSV through the library's writer by way of a CLI round trip:
+    // MCAP -> (estimate) and CSV fixture -> import -> MCAP -> (estimate) must agree.
+    let csv = root().join("tests/fixtures/kitti_0009_cut.csv");
+    let mcap = d.join("cut.mcap");
+    let out = mountnet(&["import", csv.to_str().unwrap(), "--out", mcap.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let a = mountnet(&["estimate", csv.to_str().unwrap(), "--json"]);
+    let b = mountnet(&["estimate", mcap.to_str().unwrap(), "--json"]);
+    assert!(a.status.success() && b.status.success());
+    assert!(!a.stdout.is_empty());
+    assert_eq!(a.stdout, b.stdout);
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Bad input: exit non-zero with one line that names the file (and the line).
+fn assert_clean_error(out: &Output, must_contain: &[&str]) {
+    assert!(!out.status.success(), "expected failure");
+    let err = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "expected one line, got: {err}");
+    assert!(lines[0].starts_with("error: "), "{err}");
+    assert!(!err.contains("panicked") && !err.contains("RUST_BACKTRACE"), "{err}");
+    for m in must_contain {
+        assert!(err.contains(m), "'{m}' missing from: {err}");
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &[u8]) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn bad_inputs_give_one_line_errors() {
+    let d = tmpdir("bad");
+    let missing = d.join("nope.csv");
+    assert_clean_error(&mountnet(&["estimate", missing.to_str().unwrap()]), &["nope.csv", "cannot open"]);
+
+    let empty = write(&d, "empty.csv", b"");
+    assert_clean_error(&mountnet(&["estimate", empty.to_str().unwrap()]), &["empty.csv", "empty"]);
+
+    let header_only = write(&d, "header.csv", b"t_s,acc_x_m_s2,acc_y_m_s2,acc_z_m_s2,gyro_x_rad_s,gyro_y_rad_s,gyro_z_rad_s\n");
+    assert_clean_error(&mountnet(&["estimate", header_only.to_str().unwrap()]), &["header.csv", "no data rows"]);
+
+    let mut short = String::from("t_s,acc_x_m_s2,acc_y_m_s2,acc_z_m_s2,gyro_x_rad_s,gyro_y_rad_s,gyro_z_rad_s\n");
+    for i in 0..200 {
+        short.push_str(&format!("{},0,0,9.8,0,0,0\n", i as f64 * 0.01));
+    }
+    let short_p = write(&d, "short.csv", short.as_bytes());
+    assert_clean_error(&mountnet(&["estimate", short_p.to_str().unwrap()]), &["short.csv", "too short"]);
+
+    let mut bad_num = short.clone();
+    bad_num.push_str("2.0,0,zero,9.8,0,0,0\n");
+    let bad_num_p = write(&d, "badnum.csv", bad_num.as_bytes());
+    assert_clean_error(&mountnet(&["estimate", bad_num_p.to_str().unwrap()]), &["badnum.csv:202:", "acc_y_m_s2", "not a number"]);
+
+    let mut ragged = short.clone();
+    ragged.push_str("2.0,0,9.8\n");
+    let ragged_p = write(&d, "ragged.csv", ragged.as_bytes());
+    assert_clean_error(&mountnet(&["estimate", ragged_p.to_str().unwrap()]), &["ragged.csv:202:", "fields"]);
+
+    let f = recording(CLEAN);
+    assert_clean_error(&mountnet(&["estimate", short_p.to_str().unwrap(), "--time-col", "time"]), &["short.csv:1:", "unknown column 'time'"]);
+
+    let unit = mountnet(&["estimate", f.to_str().unwrap(), "--acc-unit", "furlongs"]);
+    assert!(!unit.status.success());
+    assert!(String::from_utf8_lossy(&unit.stderr).contains("unknown acceleration unit 'furlongs'"));
+
+    let garbage = write(&d, "garbage.mcap", b"\x89MCAP0\r\nthis is not an mcap file at all");
+    assert_clean_error(&mountnet(&["estimate", garbage.to_str().unwrap()]), &["garbage.mcap"]);
+
+    let bytes = std::fs::read(&f).unwrap();
+    let cut = write(&d, "cut.mcap", &bytes[..2000]);
+    assert_clean_error(&mountnet(&["estimate", cut.to_str().unwrap()]), &["cut.mcap"]);
+
+    assert_clean_error(&mountnet(&["estimate", f.to_str().unwrap(), "--estimator", "mountnet"]), &["mountnet"]);
+    assert_clean_error(&mountnet(&["eval", "--data", missing.to_str().unwrap()]), &["nope.csv"]);
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn units_and_column_options_read_other_logs() {
+    // The same drive written in g, deg/s, ms with other column names reads to the same estimate.
+    let d = tmpdir("units");
+    let src = std::fs::read_to_string(root().join("tests/fixtures/kitti_0009_cut.csv")).unwrap();
+    let mut other = String::from("time_ms;ax;ay;az;gx;gy;gz\n");
+    for line in src.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').take(7).map(|x| x.parse().unwrap()).collect();
+        let g = 9.80665;
+        let r = 180.0 / std::f64::consts::PI;
+        other.push_str(&format!("{};{};{};{};{};{};{}\n", v[0] * 1e3, v[1] / g, v[2] / g, v[3] / g, v[4] * r, v[5] * r, v[6] * r));
+    }
+    let p = write(&d, "other.csv", other.as_bytes());
+    let a = json_lines(&mountnet(&["estimate", root().join("tests/fixtures/kitti_0009_cut.csv").to_str().unwrap(), "--json"]));
+    let b = json_lines(&mountnet(&[
+        "estimate", p.to_str().unwrap(), "--json", "--delimiter", ";", "--time-col", "time_ms", "--time-unit", "ms",
+        "--acc-cols", "ax,ay,az", "--gyro-cols", "gx,gy,gz", "--acc-unit", "g", "--gyro-unit", "deg/s", "--speed-col", "",
+    ]));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x["state"], y["state"]);
+        match (x["yaw_deg"].as_f64(), y["yaw_deg"].as_f64()) {
+            (Some(p), Some(q)) => assert!(wrap(p - q).abs() < 0.01, "{p} vs {q}"),
+            (None, None) => {}
+            other => panic!("estimates differ: {other:?}"),
+        }
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn eval_writes_table_json_and_plots() {
+    let d = tmpdir("eval");
+    let out = mountnet(&["eval", "--data", root().join("recordings").to_str().unwrap(), "--rotations", "2", "--seed", "7", "--out", d.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let table = String::from_utf8(out.stdout).unwrap();
+    assert!(table.contains("MAE") && table.contains("mid-drive change"), "{table}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(report["drives"], 2);
+    assert_eq!(report["overall"]["runs"], 4);
+    assert!(report["overall"]["smoothed"]["mae"].as_f64().unwrap().is_finite());
+    assert_eq!(report["change"]["runs"], 2);
+    for png in ["error_vs_time.png", "drives/kitti_2011_10_03_drive_0047.png"] {
+        let b = std::fs::read(d.join(png)).unwrap_or_else(|e| panic!("{png}: {e}"));
+        assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{png} is not a PNG");
+    }
+    // The same seed gives the same report.
+    let d2 = tmpdir("eval2");
+    let out2 = mountnet(&["eval", "--data", root().join("recordings").to_str().unwrap(), "--rotations", "2", "--seed", "7", "--out", d2.to_str().unwrap(), "--no-plots"]);
+    assert!(out2.status.success());
+    assert_eq!(std::fs::read(d.join("eval.json")).unwrap(), std::fs::read(d2.join("eval.json")).unwrap());
+    std::fs::remove_dir_all(&d).ok();
+    std::fs::remove_dir_all(&d2).ok();
+}
