@@ -42,6 +42,13 @@ pub struct ClassicalConfig {
     pub confidence_sigma_deg: f64,
     /// No estimate until the turn evidence alone is better than this 1-σ, degrees.
     pub min_turn_sigma_deg: f64,
+    /// Memory of the short-term statistics used to detect a re-mount, seconds of driving.
+    pub change_memory_s: f64,
+    /// A re-mount is declared when the short-term estimate differs from the
+    /// long-term one by more than this, degrees (and by 3 σ of both) ...
+    pub change_deg: f64,
+    /// ... for this many consecutive steps.
+    pub change_steps: u32,
 }
 
 impl Default for ClassicalConfig {
@@ -52,22 +59,16 @@ impl Default for ClassicalConfig {
             correlation_samples: 10.0,
             confidence_sigma_deg: 5.0,
             min_turn_sigma_deg: 45.0,
+            change_memory_s: 60.0,
+            change_deg: 20.0,
+            change_steps: 20,
         }
     }
 }
 
-/// The classical estimator.
-///
-/// - Lateral axis: in a turn the horizontal specific force has a lateral
-///   part a_lat = v·ω_z with v > 0, so Σ a_h·ω_z points to the vehicle's
-///   left; forward is that direction turned by −90°.
-/// - Forward axis: the principal direction of horizontal acceleration while
-///   driving straight (an axis, its sign taken from the turn evidence).
-/// - Both are accumulated over time with exponential forgetting and fused
-///   with weights from their approximate angular variances.
-#[derive(Clone, Debug)]
-pub struct Classical {
-    cfg: ClassicalConfig,
+/// Sufficient statistics of the classical estimator, with exponential forgetting.
+#[derive(Clone, Debug, Default)]
+struct Stats {
     /// Σ a_h ω_z.
     c: [f64; 2],
     /// Σ ω_z² a_h a_hᵀ (xx, xy, yy), for the turn estimate's variance.
@@ -78,14 +79,34 @@ pub struct Classical {
     s2: [f64; 3],
 }
 
-impl Classical {
-    /// A fresh estimator.
-    pub fn new(cfg: ClassicalConfig) -> Self {
-        Classical { cfg, c: [0.0; 2], m: [0.0; 3], n_s: 0.0, s1: [0.0; 2], s2: [0.0; 3] }
+impl Stats {
+    fn add(&mut self, fresh: &[[f32; 6]], memory_s: f64, straight: f64) {
+        let lambda = (-(fresh.len() as f64 * 0.05) / memory_s).exp();
+        for v in self.c.iter_mut().chain(self.m.iter_mut()).chain(self.s1.iter_mut()).chain(self.s2.iter_mut()) {
+            *v *= lambda;
+        }
+        self.n_s *= lambda;
+        for s in fresh {
+            let (ax, ay, wz) = (s[0] as f64, s[1] as f64, s[5] as f64);
+            self.c[0] += ax * wz;
+            self.c[1] += ay * wz;
+            let w2 = wz * wz;
+            self.m[0] += w2 * ax * ax;
+            self.m[1] += w2 * ax * ay;
+            self.m[2] += w2 * ay * ay;
+            if wz.abs() < straight {
+                self.n_s += 1.0;
+                self.s1[0] += ax;
+                self.s1[1] += ay;
+                self.s2[0] += ax * ax;
+                self.s2[1] += ax * ay;
+                self.s2[2] += ay * ay;
+            }
+        }
     }
 
     /// The turn estimate: forward angle and its variance (rad²).
-    fn turn_estimate(&self) -> Option<(f64, f64)> {
+    fn turn_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
         let [cx, cy] = self.c;
         let n2 = cx * cx + cy * cy;
         if n2 <= 0.0 {
@@ -95,12 +116,12 @@ impl Classical {
         // Unit vector perpendicular to the lateral direction.
         let (px, py) = (-cy / n2.sqrt(), cx / n2.sqrt());
         let var_perp = self.m[0] * px * px + 2.0 * self.m[1] * px * py + self.m[2] * py * py;
-        let var = self.cfg.correlation_samples * var_perp / n2;
+        let var = cfg.correlation_samples * var_perp / n2;
         Some((wrap_pi(lat - std::f64::consts::FRAC_PI_2), var))
     }
 
     /// The straight-driving axis (mod π) and its variance (rad²).
-    fn axis_estimate(&self) -> Option<(f64, f64)> {
+    fn axis_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
         if self.n_s < 20.0 {
             return None;
         }
@@ -117,22 +138,80 @@ impl Classical {
             return None;
         }
         let theta = 0.5 * (2.0 * cxy).atan2(cxx - cyy);
-        let var = self.cfg.correlation_samples * l1 * l2 / (n * (l1 - l2).powi(2));
+        let var = cfg.correlation_samples * l1 * l2 / (n * (l1 - l2).powi(2));
         Some((theta, var))
     }
 
     /// The fused estimate: angle and variance (rad²).
-    pub fn estimate(&self) -> Option<(f64, f64)> {
-        let (psi_t, var_t) = self.turn_estimate()?;
-        if var_t.sqrt() > self.cfg.min_turn_sigma_deg.to_radians() {
+    fn estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
+        let (psi_t, var_t) = self.turn_estimate(cfg)?;
+        if var_t.sqrt() > cfg.min_turn_sigma_deg.to_radians() {
             return None;
         }
-        let Some((axis, var_a)) = self.axis_estimate() else { return Some((psi_t, var_t)) };
+        let Some((axis, var_a)) = self.axis_estimate(cfg) else { return Some((psi_t, var_t)) };
         // Resolve the axis' sign with the turn estimate.
         let cand = if wrap_pi(axis - psi_t).abs() <= std::f64::consts::FRAC_PI_2 { axis } else { wrap_pi(axis + std::f64::consts::PI) };
         let (wt, wa) = (1.0 / var_t.max(1e-12), 1.0 / var_a.max(1e-12));
         let psi = wrap_pi(psi_t + wa / (wt + wa) * wrap_pi(cand - psi_t));
         Some((psi, 1.0 / (wt + wa)))
+    }
+}
+
+/// The classical estimator.
+///
+/// - Lateral axis: in a turn the horizontal specific force has a lateral
+///   part a_lat = v·ω_z with v > 0, so Σ a_h·ω_z points to the vehicle's
+///   left; forward is that direction turned by −90°.
+/// - Forward axis: the principal direction of horizontal acceleration while
+///   driving straight (an axis, its sign taken from the turn evidence).
+/// - Both are accumulated over time with exponential forgetting and fused
+///   with weights from their approximate angular variances.
+/// - Re-mount: a second set of statistics with a short memory runs alongside;
+///   when it disagrees with the long-term estimate by more than
+///   `change_deg` (and 3 σ) for `change_steps` steps, the long-term
+///   statistics are replaced by the short-term ones.
+#[derive(Clone, Debug)]
+pub struct Classical {
+    cfg: ClassicalConfig,
+    long: Stats,
+    short: Stats,
+    disagree: u32,
+    changes: u32,
+}
+
+impl Classical {
+    /// A fresh estimator.
+    pub fn new(cfg: ClassicalConfig) -> Self {
+        Classical { cfg, long: Stats::default(), short: Stats::default(), disagree: 0, changes: 0 }
+    }
+
+    /// The fused long-term estimate: angle and variance (rad²).
+    pub fn estimate(&self) -> Option<(f64, f64)> {
+        self.long.estimate(&self.cfg)
+    }
+
+    /// Re-mounts detected so far.
+    pub fn changes(&self) -> u32 {
+        self.changes
+    }
+
+    fn check_change(&mut self) {
+        let (Some((pl, vl)), Some((ps, vs))) = (self.long.estimate(&self.cfg), self.short.estimate(&self.cfg)) else {
+            self.disagree = 0;
+            return;
+        };
+        let d = wrap_pi(ps - pl).abs();
+        let thr = self.cfg.change_deg.to_radians().max(3.0 * (vl.sqrt() + vs.sqrt()));
+        if d > thr {
+            self.disagree += 1;
+            if self.disagree >= self.cfg.change_steps {
+                self.long = self.short.clone();
+                self.disagree = 0;
+                self.changes += 1;
+            }
+        } else {
+            self.disagree = 0;
+        }
     }
 }
 
@@ -144,28 +223,9 @@ impl Estimator for Classical {
     fn update(&mut self, window: &Window, moving: bool) -> Evidence {
         if moving {
             let fresh = window.fresh();
-            let lambda = (-(fresh.len() as f64 * 0.05) / self.cfg.memory_s).exp();
-            for v in self.c.iter_mut().chain(self.m.iter_mut()).chain(self.s1.iter_mut()).chain(self.s2.iter_mut()) {
-                *v *= lambda;
-            }
-            self.n_s *= lambda;
-            for s in fresh {
-                let (ax, ay, wz) = (s[0] as f64, s[1] as f64, s[5] as f64);
-                self.c[0] += ax * wz;
-                self.c[1] += ay * wz;
-                let w2 = wz * wz;
-                self.m[0] += w2 * ax * ax;
-                self.m[1] += w2 * ax * ay;
-                self.m[2] += w2 * ay * ay;
-                if wz.abs() < self.cfg.straight_rad_s {
-                    self.n_s += 1.0;
-                    self.s1[0] += ax;
-                    self.s1[1] += ay;
-                    self.s2[0] += ax * ax;
-                    self.s2[1] += ax * ay;
-                    self.s2[2] += ay * ay;
-                }
-            }
+            self.long.add(fresh, self.cfg.memory_s, self.cfg.straight_rad_s);
+            self.short.add(fresh, self.cfg.change_memory_s, self.cfg.straight_rad_s);
+            self.check_change();
         }
         match self.estimate() {
             Some((psi, var)) => {

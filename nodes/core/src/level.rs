@@ -17,11 +17,14 @@ pub struct LevelConfig {
     pub tau_s: f64,
     /// Largest gyro bias the filter may estimate, rad/s.
     pub max_bias_rad_s: f64,
+    /// After a gap longer than this the start-up gain restarts (a re-mount
+    /// may have happened unseen), seconds.
+    pub restart_gap_s: f64,
 }
 
 impl Default for LevelConfig {
     fn default() -> Self {
-        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05 }
+        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05, restart_gap_s: 5.0 }
     }
 }
 
@@ -70,6 +73,13 @@ impl Leveler {
         level_axes(&self.up)
     }
 
+    /// Restart the fast start-up gain, keeping the current up vector as the
+    /// first guess: used after a long gap, when the unit may have been
+    /// re-mounted while nothing was logged (the gyro cannot have seen it).
+    pub fn restart(&mut self) {
+        self.elapsed = 0.0;
+    }
+
     /// Update with one sample taken `dt` seconds after the previous one
     /// (`dt` = 0 after a gap: no propagation) and return it levelled.
     #[inline]
@@ -96,7 +106,8 @@ impl Leveler {
             if bn > self.cfg.max_bias_rad_s {
                 self.bias *= self.cfg.max_bias_rad_s / bn;
             }
-            self.g_mag += (an - self.g_mag) * (kp * dt).min(1.0);
+            // g is the mean specific force along up (|a| would add the horizontal part).
+            self.g_mag += (a.dot(&self.up) - self.g_mag) * (kp * dt).min(1.0);
             self.elapsed += dt;
         }
         let [x, y, z] = level_axes(&self.up);

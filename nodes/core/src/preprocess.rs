@@ -153,6 +153,9 @@ impl Preprocessor {
             self.stats.gaps += 1;
             self.stats.max_gap_ns = self.stats.max_gap_ns.max(dt_ns);
             self.segment += 1;
+            if dt_ns as f64 * 1e-9 > self.cfg.level.restart_gap_s {
+                self.leveler.restart();
+            }
             self.start_segment(s.t_ns, x);
             self.emit_due(s.t_ns, s.t_ns, x, x, out);
             return;
@@ -162,7 +165,9 @@ impl Preprocessor {
         if self.dt_ema_s == 0.0 {
             self.dt_ema_s = dt_s;
         } else {
-            self.dt_ema_s += 0.02 * (dt_s - self.dt_ema_s);
+            // One long interval (a hiccup under the gap limit) must not swing the rate.
+            let clamped = dt_s.clamp(0.5 * self.dt_ema_s, 2.0 * self.dt_ema_s);
+            self.dt_ema_s += 0.02 * (clamped - self.dt_ema_s);
         }
         let mut y = x;
         if self.pending_first {
