@@ -20,6 +20,7 @@ pub mod pipeline;
 pub mod preprocess;
 pub mod smoother;
 pub mod window;
+pub mod witmotion;
 pub mod csv_reader;
 pub mod drive;
 pub mod error;
