@@ -12,7 +12,7 @@ use mountnet_core::mcap_io::read_drive;
 use mountnet_core::pipeline::{EstimatorKind, Pipeline, PipelineConfig};
 use mountnet_core::preprocess::PreprocessStats;
 use mountnet_core::window::WINDOW_LEN;
-use serde::Serialize;
+use mountnet_core::message::EstimateLine;
 
 use crate::csv_args::CsvArgs;
 
@@ -32,20 +32,6 @@ pub struct EstimateArgs {
     pub json: bool,
     #[command(flatten)]
     pub csv: CsvArgs,
-}
-
-/// One line of `--json` output. This format is a contract: keep it stable.
-#[derive(Serialize)]
-struct JsonLine {
-    t_s: f64,
-    raw_deg: Option<f64>,
-    yaw_deg: Option<f64>,
-    state: &'static str,
-}
-
-fn round(x: f64, digits: i32) -> f64 {
-    let k = 10f64.powi(digits);
-    (x * k).round() / k
 }
 
 /// Read a drive and check it is long enough for at least one window.
@@ -109,14 +95,8 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     if a.json {
-        for s in &steps {
-            let line = JsonLine {
-                t_s: round(s.t_s, 3),
-                raw_deg: s.raw_deg.map(|v| round(v, 3)),
-                yaw_deg: s.yaw_deg.map(|v| round(v, 3)),
-                state: s.state.as_str(),
-            };
-            serde_json::to_writer(&mut out, &line)?;
+        for e in &est {
+            serde_json::to_writer(&mut out, &EstimateLine::new(e, t0))?;
             writeln!(out)?;
         }
         out.flush().context("writing to stdout")?;

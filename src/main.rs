@@ -7,6 +7,7 @@ mod estimate;
 mod eval_cmd;
 mod import;
 mod plot;
+mod run;
 
 use clap::{Parser, Subcommand};
 
@@ -26,6 +27,8 @@ enum Command {
     Eval(eval_cmd::EvalArgs),
     /// Convert a CSV drive into the project's MCAP drive format.
     Import(import::ImportArgs),
+    /// Run the edge pipeline: one process per node over iceoryx2 (default: replay a bundled drive).
+    Run(run::RunArgs),
 }
 
 fn main() {
@@ -45,6 +48,7 @@ fn main() {
         Command::Estimate(a) => estimate::run(a),
         Command::Eval(a) => eval_cmd::run(a),
         Command::Import(a) => import::run(a),
+        Command::Run(a) => run::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

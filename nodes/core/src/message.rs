@@ -5,6 +5,8 @@
 //! used in-process (offline tools) and across processes (shared memory), so
 //! they hold no pointers and no heap data.
 
+#[cfg(feature = "shm")]
+use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 /// Flag on [`ImuSample::flags`]: the sample came from a replay, not a device.
@@ -13,6 +15,7 @@ pub const IMU_FLAG_REPLAY: u32 = 1;
 /// One raw IMU reading in the sensor frame, as acquired.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "shm", derive(ZeroCopySend))]
 pub struct ImuSample {
     /// Sample time on the pipeline clock, nanoseconds.
     pub t_ns: u64,
@@ -29,6 +32,7 @@ pub struct ImuSample {
 /// One preprocessed 20 Hz sample in the levelled frame, gravity removed.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "shm", derive(ZeroCopySend))]
 pub struct LevelSample {
     /// Time of this output tick on the pipeline clock (a multiple of 50 ms).
     pub t_ns: u64,
@@ -58,6 +62,7 @@ pub const RAW_FLAG_WINDOW: u32 = 4;
 /// The estimator's output for one 0.5 s step.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "shm", derive(ZeroCopySend))]
 pub struct RawYaw {
     /// Time of the newest sample of the window.
     pub t_ns: u64,
@@ -124,6 +129,7 @@ impl EstimateState {
 /// The smoothed mounting estimate published every 0.5 s.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "shm", derive(ZeroCopySend))]
 pub struct YawEstimate {
     /// Time of the step.
     pub t_ns: u64,
@@ -153,5 +159,73 @@ impl YawEstimate {
     /// The state as an enum.
     pub fn state(&self) -> EstimateState {
         EstimateState::from_u8(self.state)
+    }
+}
+
+/// Per-node health, published about once a second on `mountnet/health`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "shm", derive(ZeroCopySend))]
+pub struct Health {
+    /// Time on the pipeline clock of the newest input handled.
+    pub t_ns: u64,
+    /// Health report number of this node.
+    pub seq: u64,
+    /// Node name, NUL-padded ASCII.
+    pub node: [u8; 16],
+    /// Inputs received.
+    pub received: u64,
+    /// Outputs published.
+    pub published: u64,
+    /// Inputs dropped (invalid values, timestamps going backwards).
+    pub dropped: u64,
+    /// Inputs that never arrived (sequence gaps).
+    pub missing: u64,
+    /// Input rate over the last report interval, Hz.
+    pub rate_hz: f32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+impl Health {
+    /// Store `name` (truncated to 16 bytes) in `node`.
+    pub fn set_node(&mut self, name: &str) {
+        self.node = [0; 16];
+        for (d, s) in self.node.iter_mut().zip(name.bytes()) {
+            *d = s;
+        }
+    }
+    /// The node name.
+    pub fn node_name(&self) -> &str {
+        let n = self.node.iter().position(|&b| b == 0).unwrap_or(16);
+        std::str::from_utf8(&self.node[..n]).unwrap_or("?")
+    }
+}
+
+/// One line of `mountnet estimate --json` (and `mountnet run --json`) output.
+/// This format is a contract: keep it stable.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct EstimateLine {
+    /// Seconds since `t0` (the drive's first sample offline, the clock's zero live).
+    pub t_s: f64,
+    /// Raw estimator output, degrees in (-180, 180]; null when there is none.
+    pub raw_deg: Option<f64>,
+    /// Smoothed estimate, degrees in (-180, 180]; null when there is none.
+    pub yaw_deg: Option<f64>,
+    /// `warming_up`, `tracking` or `stationary`.
+    pub state: &'static str,
+}
+
+impl EstimateLine {
+    /// The line for `e`, with times relative to `t0_ns`; values rounded to 1/1000.
+    pub fn new(e: &YawEstimate, t0_ns: u64) -> Self {
+        let r3 = |x: f64| (x * 1000.0).round() / 1000.0;
+        let deg = |r: f32| r.is_finite().then(|| r3(crate::convention::wrap_deg((r as f64).to_degrees())));
+        EstimateLine {
+            t_s: r3(e.t_ns.saturating_sub(t0_ns) as f64 * 1e-9),
+            raw_deg: deg(e.raw_yaw_rad),
+            yaw_deg: deg(e.yaw_rad),
+            state: e.state().as_str(),
+        }
     }
 }
