@@ -2,6 +2,7 @@
 //!
 //! Offline commands run the stage code of `mountnet-core` in one process.
 
+mod bench_pipeline;
 mod csv_args;
 mod estimate;
 mod eval_cmd;
@@ -29,6 +30,8 @@ enum Command {
     Import(import::ImportArgs),
     /// Run the edge pipeline: one process per node over iceoryx2 (default: replay a bundled drive).
     Run(run::RunArgs),
+    /// Benchmark the node processes: per-hop and end-to-end latency, CPU and RSS.
+    BenchPipeline(bench_pipeline::BenchArgs),
 }
 
 fn main() {
@@ -49,6 +52,7 @@ fn main() {
         Command::Eval(a) => eval_cmd::run(a),
         Command::Import(a) => import::run(a),
         Command::Run(a) => run::run(a),
+        Command::BenchPipeline(a) => bench_pipeline::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -39,7 +39,7 @@ struct Proc {
     finished: bool,
 }
 
-fn spawn(bin_dir: &Path, name: &'static str, config: &Path, log: &mpsc::Sender<(&'static str, String)>) -> Result<Child> {
+pub(crate) fn spawn(bin_dir: &Path, name: &'static str, config: &Path, log: &mpsc::Sender<(&'static str, String)>) -> Result<Child> {
     let bin = bin_dir.join(format!("mountnet-{name}"));
     let mut child = Command::new(&bin)
         .arg("--config")
@@ -61,7 +61,7 @@ fn spawn(bin_dir: &Path, name: &'static str, config: &Path, log: &mpsc::Sender<(
     Ok(child)
 }
 
-fn terminate(child: &mut Child) {
+pub(crate) fn terminate(child: &mut Child) {
     // SIGTERM first, so the node leaves iceoryx2 cleanly; SIGKILL after 2 s.
     unsafe {
         libc::kill(child.id() as i32, libc::SIGTERM);
@@ -136,6 +136,7 @@ pub fn run(a: RunArgs) -> Result<()> {
             if p.child.is_none() && !p.finished && prev_ready && p.next_start.is_some_and(|t| Instant::now() >= t) {
                 match spawn(&bin_dir, p.name, &resolved, &log_tx) {
                     Ok(c) => {
+                        eprintln!("[run] started {} (pid {})", p.name, c.id());
                         p.child = Some(c);
                         p.next_start = None;
                     }
@@ -176,7 +177,10 @@ pub fn run(a: RunArgs) -> Result<()> {
                 }
                 let backoff = Duration::from_millis(100u64 << p.restarts.min(4)).min(Duration::from_secs(2));
                 p.restarts += 1;
-                eprintln!("[run] {} exited ({status}); restart {} in {} ms", p.name, p.restarts, backoff.as_millis());
+                // Free what the dead process left in shared memory, so its
+                // publishers' subscribers do not block on a dead buffer.
+                let freed = cleanup_dead_nodes();
+                eprintln!("[run] {} exited ({status}); cleaned {freed} dead iceoryx2 node(s); restart {} in {} ms", p.name, p.restarts, backoff.as_millis());
                 p.next_start = Some(Instant::now() + backoff);
             }
         }

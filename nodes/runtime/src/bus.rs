@@ -12,6 +12,9 @@ use anyhow::{anyhow, Context, Result};
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::prelude::*;
 
+/// The marker trait every message type on the bus implements (re-exported).
+pub use iceoryx2::prelude::ZeroCopySend;
+
 /// Raw IMU samples from `acquire`.
 pub const IMU_RAW: &str = "mountnet/imu/raw";
 /// Levelled 20 Hz samples from `preprocess`.

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 /// Where raw IMU samples come from.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "lowercase", try_from = "RawSource")]
 pub enum SourceConfig {
     /// Replay a recorded drive (MCAP or CSV).
     Replay {
@@ -30,6 +30,44 @@ pub enum SourceConfig {
 
 fn one() -> f64 {
     1.0
+}
+
+/// `[source]` as written, before it is checked: a flat table, so that a
+/// wrongly typed value is reported at its own line and key.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSource {
+    kind: String,
+    file: Option<PathBuf>,
+    speed: Option<f64>,
+    port: Option<PathBuf>,
+    baud: Option<u32>,
+}
+
+impl TryFrom<RawSource> for SourceConfig {
+    type Error = String;
+    fn try_from(r: RawSource) -> Result<Self, String> {
+        let unused = |k: &str, present: bool| if present { Err(format!("key 'source.{k}' does not apply to kind = \"{}\"", r.kind)) } else { Ok(()) };
+        match r.kind.as_str() {
+            "replay" => {
+                unused("port", r.port.is_some())?;
+                unused("baud", r.baud.is_some())?;
+                let file = r.file.ok_or("key 'source.file': expected the drive to replay (MCAP or CSV)")?;
+                let speed = r.speed.unwrap_or_else(one);
+                if !speed.is_finite() || speed < 0.0 {
+                    return Err(format!("key 'source.speed': expected a number ≥ 0 (0 = as fast as possible), got {speed}"));
+                }
+                Ok(SourceConfig::Replay { file, speed })
+            }
+            "serial" => {
+                unused("file", r.file.is_some())?;
+                unused("speed", r.speed.is_some())?;
+                let port = r.port.ok_or("key 'source.port': expected the serial device, e.g. \"/dev/ttyUSB0\"")?;
+                Ok(SourceConfig::Serial { port, baud: r.baud.unwrap_or(0) })
+            }
+            other => Err(format!("key 'source.kind': expected \"replay\" or \"serial\", got \"{other}\"")),
+        }
+    }
 }
 
 /// Which edges are recorded to MCAP, and where.
@@ -76,18 +114,20 @@ impl PipelineFile {
     pub fn load(path: &Path) -> Result<PipelineFile> {
         let text = std::fs::read_to_string(path).map_err(|e| anyhow!("{}: cannot read: {e}", path.display()))?;
         let mut f: PipelineFile = toml::from_str(&text).map_err(|e| {
-            let line = e.span().map(|s| text[..s.start].lines().count().max(1));
-            let msg = e.message().replace('\n', " ");
-            match line {
-                Some(l) => anyhow!("{}:{l}: {msg}", path.display()),
+            let msg = e.message().trim().replace('\n', " ");
+            match e.span() {
+                Some(span) => {
+                    let line = text[..span.start].matches('\n').count() + 1;
+                    match key_at(&text, line) {
+                        Some(key) if !msg.contains("key '") => anyhow!("{}:{line}: key '{key}': {msg}", path.display()),
+                        _ => anyhow!("{}:{line}: {msg}", path.display()),
+                    }
+                }
                 None => anyhow!("{}: {msg}", path.display()),
             }
         })?;
         let base = path.canonicalize().ok().and_then(|p| p.parent().and_then(|d| d.parent()).map(Path::to_path_buf)).unwrap_or_default();
-        if let SourceConfig::Replay { file, speed } = &mut f.source {
-            if !speed.is_finite() || *speed < 0.0 {
-                return Err(anyhow!("{}: key 'source.speed': expected a number ≥ 0 (0 = as fast as possible), got {speed}", path.display()));
-            }
+        if let SourceConfig::Replay { file, .. } = &mut f.source {
             if file.is_relative() {
                 *file = base.join(&*file);
             }
@@ -99,4 +139,16 @@ impl PipelineFile {
         }
         Ok(f)
     }
+}
+
+/// The dotted key assigned on `line` (1-based) of a TOML text: its table header plus its name.
+fn key_at(text: &str, line: usize) -> Option<String> {
+    let lines: Vec<&str> = text.lines().collect();
+    let l = lines.get(line.checked_sub(1)?)?.trim();
+    let name = l.split_once('=').map(|(k, _)| k.trim().to_string())?;
+    let table = lines[..line - 1].iter().rev().map(|l| l.trim()).find(|l| l.starts_with('[')).map(|h| h.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    Some(match table {
+        Some(t) if !t.is_empty() => format!("{t}.{name}"),
+        _ => name,
+    })
 }

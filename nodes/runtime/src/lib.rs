@@ -9,6 +9,38 @@ pub mod bus;
 pub mod config;
 pub mod node;
 
+/// Notices holes in an input stream by its timestamps: a step much longer
+/// than the usual spacing means messages were lost (an upstream node died,
+/// a device stalled), even when the upstream restarted its sequence numbers.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TimeGapDetector {
+    last_t_ns: Option<u64>,
+    dt_ema_ns: f64,
+    /// Holes seen so far.
+    pub holes: u64,
+    /// Messages estimated missing in those holes.
+    pub missing: u64,
+}
+
+impl TimeGapDetector {
+    /// Observe one timestamp; returns `Some((hole_ns, missing))` when a hole ends here.
+    pub fn observe(&mut self, t_ns: u64) -> Option<(u64, u64)> {
+        let last = self.last_t_ns.replace(t_ns)?;
+        if t_ns <= last {
+            return None;
+        }
+        let dt = (t_ns - last) as f64;
+        if self.dt_ema_ns > 0.0 && dt > 5.0 * self.dt_ema_ns {
+            let missing = (dt / self.dt_ema_ns).round() as u64 - 1;
+            self.holes += 1;
+            self.missing += missing;
+            return Some((t_ns - last, missing));
+        }
+        self.dt_ema_ns = if self.dt_ema_ns == 0.0 { dt } else { self.dt_ema_ns + 0.05 * (dt - self.dt_ema_ns) };
+        None
+    }
+}
+
 /// Counts messages that never arrived, from their sequence numbers.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct GapCounter {

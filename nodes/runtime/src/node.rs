@@ -9,7 +9,7 @@ use mountnet_core::message::Health;
 use mountnet_core::pipeline::Stage;
 
 use crate::bus::{open_node, BusPublisher, BusSubscriber, HEALTH};
-use crate::GapCounter;
+use crate::{GapCounter, TimeGapDetector};
 
 /// Something that carries a sequence number and a time (every message does).
 pub trait Stamped {
@@ -43,6 +43,7 @@ where
     let health_pub = BusPublisher::<Health>::new(&node, HEALTH)?;
     let mut out: Vec<S::Out> = Vec::with_capacity(64);
     let mut gaps = GapCounter::default();
+    let mut holes = TimeGapDetector::default();
     let mut health = Health::default();
     health.set_node(name);
     let mut last_report = Instant::now();
@@ -52,9 +53,16 @@ where
         sub.wait_and_drain(crate::bus::SUBSCRIBER_POLL, |m| {
             health.received += 1;
             health.t_ns = m.t_ns();
+            let restarts = gaps.restarts;
             let missed = gaps.observe(m.seq());
             if missed > 0 {
                 eprintln!("{name}: {missed} message(s) missing on {input} before seq {}", m.seq());
+            }
+            if gaps.restarts > restarts {
+                eprintln!("{name}: {input} restarted upstream (sequence went back to {})", m.seq());
+            }
+            if let Some((hole, n)) = holes.observe(m.t_ns()) {
+                eprintln!("{name}: hole of {:.2} s on {input} (about {n} message(s) missing) before t = {:.2} s", hole as f64 * 1e-9, m.t_ns() as f64 * 1e-9);
             }
             out.clear();
             stage.push(m, &mut out);
@@ -66,7 +74,7 @@ where
         })?;
         if last_report.elapsed() >= Duration::from_secs(1) {
             let dt = last_report.elapsed().as_secs_f64();
-            health.missing = gaps.missing;
+            health.missing = gaps.missing + holes.missing;
             health.rate_hz = ((health.received - received_at_report) as f64 / dt) as f32;
             received_at_report = health.received;
             health_pub.send(&health)?;
@@ -74,7 +82,7 @@ where
             last_report = Instant::now();
         }
     }
-    eprintln!("{name}: stopping ({} in, {} out, {} missing)", health.received, health.published, gaps.missing);
+    eprintln!("{name}: stopping ({} in, {} out, {} missing by sequence, {} in {} time hole(s), {} upstream restart(s))", health.received, health.published, gaps.missing, holes.missing, holes.holes, gaps.restarts);
     Ok(())
 }
 

@@ -1,0 +1,217 @@
+//! The real multi-process pipeline (`mountnet run`: acquire, preprocess,
+//! infer and smooth as processes over iceoryx2): replay regression against
+//! golden files, equality with the in-process `mountnet estimate`, and faults.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::process::Command;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use common::*;
+
+const DRIVES: [&str; 2] = ["kitti_2011_10_03_drive_0047", "kitti_2011_09_26_drive_0029"];
+
+fn run_to_end(drive: &str, speed: f64) -> (Vec<u8>, String) {
+    let dir = tmpdir("pipe");
+    let cfg = replay_config(&dir, &root().join(format!("recordings/{drive}.mcap")), speed);
+    let out = Command::new(mountnet_bin()).args(["run", "--json", "--config"]).arg(&cfg).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "mountnet run failed:\n{err}");
+    std::fs::remove_dir_all(&dir).ok();
+    (out.stdout, err)
+}
+
+fn estimate(drive: &str) -> Vec<u8> {
+    let out = Command::new(mountnet_bin()).arg("estimate").arg(root().join(format!("recordings/{drive}.mcap"))).arg("--json").output().unwrap();
+    assert!(out.status.success());
+    out.stdout
+}
+
+#[test]
+fn process_pipeline_equals_in_process_estimate() {
+    let _lock = pipeline_lock();
+    for drive in DRIVES {
+        let (live, log) = run_to_end(drive, 0.0);
+        let offline = estimate(drive);
+        assert!(!offline.is_empty());
+        // Same stage code, same inputs, same order: byte-identical output.
+        assert!(live == offline, "{drive}: the process pipeline differs from `mountnet estimate`\n{log}");
+        assert!(log.contains("0 missing by sequence"), "{drive}: drops in an as-fast-as-possible replay:\n{log}");
+    }
+}
+
+/// Golden files: `recordings/<drive>.golden.jsonl`, made by `scripts/regen-golden.sh`.
+/// Tolerance: states equal and angles within 0.002° (the files print 1/1000 of a
+/// degree, and libm's trigonometry may differ in the last bits between platforms).
+#[test]
+fn replay_matches_golden_files() {
+    let _lock = pipeline_lock();
+    for drive in DRIVES {
+        let golden = std::fs::read_to_string(root().join(format!("recordings/{drive}.golden.jsonl"))).unwrap();
+        let (live, _) = run_to_end(drive, 0.0);
+        let live = String::from_utf8(live).unwrap();
+        let g: Vec<serde_json::Value> = golden.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        let l: Vec<serde_json::Value> = live.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(g.len(), l.len(), "{drive}: step count");
+        for (a, b) in g.iter().zip(&l) {
+            assert_eq!(a["state"], b["state"], "{drive} at {}", a["t_s"]);
+            assert_eq!(a["t_s"], b["t_s"]);
+            for k in ["raw_deg", "yaw_deg"] {
+                match (a[k].as_f64(), b[k].as_f64()) {
+                    (Some(x), Some(y)) => {
+                        let d = (x - y + 540.0).rem_euclid(360.0) - 180.0;
+                        assert!(d.abs() <= 0.002, "{drive} {k} at {}: golden {x}, live {y}", a["t_s"]);
+                    }
+                    (None, None) => {}
+                    other => panic!("{drive} {k} at {}: {other:?}", a["t_s"]),
+                }
+            }
+        }
+    }
+}
+
+/// Reads a running launcher's stdout (JSON lines, with arrival times) and stderr lines.
+struct Watch {
+    lines: mpsc::Receiver<(Instant, String)>,
+    logs: mpsc::Receiver<String>,
+    log_text: String,
+}
+
+impl Watch {
+    fn new(g: &mut ChildGuard) -> Watch {
+        let c = g.0.as_mut().unwrap();
+        let (tx, lines) = mpsc::channel();
+        let out = c.stdout.take().unwrap();
+        std::thread::spawn(move || {
+            for l in BufReader::new(out).lines().map_while(Result::ok) {
+                let _ = tx.send((Instant::now(), l));
+            }
+        });
+        let (etx, logs) = mpsc::channel();
+        let err = c.stderr.take().unwrap();
+        std::thread::spawn(move || {
+            for l in BufReader::new(err).lines().map_while(Result::ok) {
+                let _ = etx.send(l);
+            }
+        });
+        Watch { lines, logs, log_text: String::new() }
+    }
+
+    fn pump_logs(&mut self) {
+        while let Ok(l) = self.logs.try_recv() {
+            self.log_text.push_str(&l);
+            self.log_text.push('\n');
+        }
+    }
+
+    /// The pid the launcher reported for `node` (the latest start).
+    fn pid_of(&mut self, node: &str, timeout: Duration) -> i32 {
+        let t = Instant::now();
+        loop {
+            self.pump_logs();
+            let tag = format!("[run] started {node} (pid ");
+            if let Some(line) = self.log_text.lines().filter(|l| l.starts_with(&tag)).last() {
+                return line[tag.len()..].trim_end_matches(')').parse().unwrap();
+            }
+            assert!(t.elapsed() < timeout, "{node} never started:\n{}", self.log_text);
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+#[test]
+fn killed_nodes_are_restarted_and_estimates_resume() {
+    let _lock = pipeline_lock();
+    let dir = tmpdir("faults");
+    let cfg = replay_config(&dir, &root().join("recordings/kitti_2011_10_03_drive_0047.mcap"), 4.0);
+    for node in ["preprocess", "infer", "smooth", "acquire"] {
+        let mut g = start_run(&cfg, &["--json"]);
+        let mut w = Watch::new(&mut g);
+        let pid = w.pid_of(node, Duration::from_secs(10));
+        // Let it run into the drive (the acquire starts last).
+        w.pid_of("acquire", Duration::from_secs(10));
+        std::thread::sleep(Duration::from_secs(4));
+        while w.lines.try_recv().is_ok() {}
+        let killed = Instant::now();
+        assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+        // Estimates resume within 2 s.
+        let mut resumed = None;
+        while killed.elapsed() < Duration::from_secs(10) {
+            if let Ok((at, line)) = w.lines.recv_timeout(Duration::from_millis(100)) {
+                if at > killed + Duration::from_millis(200) {
+                    let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+                    assert!(v["state"].is_string());
+                    resumed = Some(at - killed);
+                    break;
+                }
+            }
+        }
+        let resumed = resumed.unwrap_or_else(|| panic!("no estimate after killing {node}"));
+        assert!(resumed < Duration::from_secs(2), "{node}: estimates resumed only after {resumed:?}");
+        w.pid_of(node, Duration::from_secs(5));
+        let c = g.0.as_mut().unwrap();
+        assert_eq!(unsafe { libc::kill(c.id() as i32, libc::SIGTERM) }, 0);
+        let status = c.wait().unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+        w.pump_logs();
+        let log = w.log_text.clone();
+        assert!(status.success(), "launcher failed after killing {node}:\n{log}");
+        assert!(log.contains(&format!("[run] {node} exited (signal: 9 (SIGKILL))")), "{node}: crash not reported:\n{log}");
+        assert!(log.contains("restart 1"), "{node}: no restart:\n{log}");
+        // The gap is reported downstream (a time hole or an upstream restart).
+        if node != "smooth" {
+            assert!(log.contains("hole of") || log.contains("restarted upstream"), "{node}: gap not reported:\n{log}");
+        }
+        eprintln!("{node}: estimates resumed {resumed:?} after kill -9");
+        g.0 = None;
+    }
+    // Nothing stale is left in shared memory.
+    assert_eq!(mountnet_runtime::bus::cleanup_dead_nodes(), 0, "stale iceoryx2 nodes left behind");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn sigterm_stops_everything_and_leaves_nothing_stale() {
+    let _lock = pipeline_lock();
+    let dir = tmpdir("term");
+    let cfg = replay_config(&dir, &root().join("recordings/kitti_2011_10_03_drive_0047.mcap"), 1.0);
+    let mut g = start_run(&cfg, &[]);
+    let mut w = Watch::new(&mut g);
+    let pids: Vec<i32> = ["smooth", "infer", "preprocess", "acquire"].iter().map(|n| w.pid_of(n, Duration::from_secs(10))).collect();
+    // Live estimates are printed.
+    let (_, line) = w.lines.recv_timeout(Duration::from_secs(10)).expect("a live estimate line");
+    assert!(line.contains("yaw") && line.contains("confidence"), "{line}");
+    let c = g.0.as_mut().unwrap();
+    unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+    let t = Instant::now();
+    let status = c.wait().unwrap();
+    assert!(t.elapsed() < Duration::from_secs(5), "shutdown took {:?}", t.elapsed());
+    assert!(status.success());
+    for p in pids {
+        // Signal 0: does the process still exist?
+        assert_ne!(unsafe { libc::kill(p, 0) }, 0, "node pid {p} still running");
+    }
+    assert_eq!(mountnet_runtime::bus::cleanup_dead_nodes(), 0, "stale iceoryx2 nodes left behind");
+    g.0 = None;
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn config_errors_name_the_file_and_key() {
+    let dir = tmpdir("cfg");
+    let p = dir.join("bad.toml");
+    std::fs::write(&p, "[source]\nkind = \"replay\"\nfile = \"x.mcap\"\nspeed = \"fast\"\n").unwrap();
+    let out = Command::new(mountnet_bin()).args(["run", "--config"]).arg(&p).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("bad.toml:4") && err.contains("key 'source.speed'"), "{err}");
+    std::fs::write(&p, "[source]\nkind = \"tape\"\n").unwrap();
+    let out = Command::new(mountnet_bin()).args(["run", "--config"]).arg(&p).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("bad.toml") && err.contains("tape"), "{err}");
+    let out = Command::new(mountnet_bin()).args(["run", "--config"]).arg(dir.join("none.toml")).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("none.toml: cannot read"));
+    std::fs::remove_dir_all(&dir).ok();
+}
