@@ -25,9 +25,14 @@ pub struct BenchArgs {
     /// Input rate, Hz.
     #[arg(long, default_value_t = 100.0)]
     pub rate: f64,
-    /// Seconds to run.
+    /// Seconds of input to publish.
     #[arg(long, default_value_t = 30.0)]
     pub seconds: f64,
+    /// Soak: publish as fast as the pipeline takes it (no pacing; blocking
+    /// backpressure), report throughput and the nodes' RSS over time, and check
+    /// that nothing was dropped. Latency figures are meaningless in this mode.
+    #[arg(long)]
+    pub soak: bool,
     /// Drive whose samples are published (re-stamped at `rate`).
     #[arg(long, default_value = "recordings/kitti_2011_10_03_drive_0047.mcap")]
     pub drive: PathBuf,
@@ -141,21 +146,33 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let warm = (5.0 * a.rate) as u64;
     let mut t_usage0 = Instant::now();
     let mut sched_late = Vec::new();
+    let soak_start = Instant::now();
     for i in 0..n {
         if i == warm {
             usage0 = children.iter().map(|(_, c)| proc_usage(c.id())).collect();
             t_usage0 = Instant::now();
         }
         let t = base + i * period_ns;
-        // Sleep until the sample is due (event-driven wait; no spinning).
-        let now = clock_ns();
-        if t > now && node.wait(Duration::from_nanos(t - now)).is_err() {
-            break;
+        if a.soak {
+            if i % (n / 20).max(1) == 0 {
+                let rss: Vec<String> = children.iter().map(|(name, c)| format!("{name} {:.1} MB", proc_usage(c.id()).map(|u| u.1).unwrap_or(0) as f64 / 1024.0)).collect();
+                let el = soak_start.elapsed().as_secs_f64();
+                println!("soak {:5.1} %  {:>10} samples  {:6.0} s of input in {el:6.1} s ({:.0}× real time)  RSS: {}", 100.0 * i as f64 / n as f64, i, i as f64 / a.rate, i as f64 / a.rate / el.max(1e-9), rss.join(", "));
+                if node.wait(Duration::ZERO).is_err() {
+                    break;
+                }
+            }
+        } else {
+            // Sleep until the sample is due (event-driven wait; no spinning).
+            let now = clock_ns();
+            if t > now && node.wait(Duration::from_nanos(t - now)).is_err() {
+                break;
+            }
         }
         let src = drive.samples[(i as usize) % drive.samples.len()];
         let stamp = clock_ns();
         sched_late.push((stamp.saturating_sub(t)) as f64 * 1e-3);
-        if t % 50_000_000 == 0 {
+        if t % 50_000_000 == 0 && !a.soak {
             sent_at.insert(t, stamp);
         }
         publ.send(&ImuSample { t_ns: t, seq: i, acc: src.acc, gyro: src.gyro, flags: 0 })?;
@@ -169,6 +186,29 @@ pub fn run(a: BenchArgs) -> Result<()> {
         let got = h.join().map_err(|_| anyhow!("bench subscriber panicked"))??;
         Ok(got.iter().filter(|(t, _)| *t >= warm_t).filter_map(|(t, r)| sent_at.get(t).map(|s| r.saturating_sub(*s) as f64 * 1e-3)).collect())
     };
+    if a.soak {
+        let counts: Vec<usize> = [level.join(), raw.join(), est.join()].into_iter().map(|h| h.map_err(|_| anyhow!("bench subscriber panicked")).and_then(|r| r).map(|v| v.len()).unwrap_or(0)).collect();
+        let el = soak_start.elapsed().as_secs_f64();
+        println!("soak done: {n} samples ({:.1} h of {} Hz input) in {el:.1} s = {:.0}× real time, {:.0} samples/s", a.seconds / 3600.0, a.rate, a.seconds / el, n as f64 / el);
+        println!("received: imu/level {} (expected {}), yaw/raw {}, yaw/estimate {} (expected {})", counts[0], (a.seconds * 20.0) as u64, counts[1], counts[2], (a.seconds * 2.0) as u64);
+        for (name, c) in children.iter() {
+            let log_tail = proc_usage(c.id()).map(|u| format!("{:.1} MB", u.1 as f64 / 1024.0)).unwrap_or_default();
+            println!("  {name:<12} final RSS {log_tail}");
+        }
+        for (_, c) in children.iter_mut() {
+            crate::run::terminate(c);
+        }
+        while let Ok((name, l)) = log_rx.try_recv() {
+            if l.contains("stopping") || l.contains("missing") || l.contains("hole") {
+                println!("  [{name}] {l}");
+            }
+        }
+        drop(publ);
+        drop(node);
+        cleanup_dead_nodes();
+        let _ = std::fs::remove_file(&resolved);
+        return Ok(());
+    }
     let (mut l_lat, mut r_lat, mut e_lat) = (lat(level)?, lat(raw)?, lat(est)?);
     println!("bench-pipeline: {} Hz input for {:.0} s ({} samples; measured after 5 s of warm-up)", a.rate, a.seconds, n);
     println!("latency from publication of the raw sample (µs):   p50      p99      max     n");
