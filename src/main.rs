@@ -4,11 +4,15 @@
 
 mod bench_pipeline;
 mod csv_args;
+mod dashboard;
 mod estimate;
 mod eval_cmd;
 mod import;
 mod plot;
+mod recover;
 mod run;
+mod watch;
+mod zenoh_args;
 
 use clap::{Parser, Subcommand};
 
@@ -30,8 +34,14 @@ enum Command {
     Import(import::ImportArgs),
     /// Run the edge pipeline: one process per node over iceoryx2 (default: replay a bundled drive).
     Run(run::RunArgs),
+    /// Repair an MCAP file whose writer was killed or that was cut short.
+    Recover(recover::RecoverArgs),
     /// Benchmark the node processes: per-hop and end-to-end latency, CPU and RSS.
     BenchPipeline(bench_pipeline::BenchArgs),
+    /// Watch live estimates over Zenoh in the terminal.
+    Watch(watch::WatchArgs),
+    /// Serve a live web dashboard fed from Zenoh.
+    Dashboard(dashboard::DashboardArgs),
 }
 
 fn main() {
@@ -52,7 +62,10 @@ fn main() {
         Command::Eval(a) => eval_cmd::run(a),
         Command::Import(a) => import::run(a),
         Command::Run(a) => run::run(a),
+        Command::Recover(a) => recover::run(a),
         Command::BenchPipeline(a) => bench_pipeline::run(a),
+        Command::Watch(a) => watch::run(a),
+        Command::Dashboard(a) => dashboard::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

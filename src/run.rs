@@ -28,8 +28,19 @@ pub struct RunArgs {
     pub speed: Option<f64>,
 }
 
-/// The nodes, in start order (subscribers before their publishers).
-const NODES: [&str; 4] = ["smooth", "infer", "preprocess", "acquire"];
+/// The nodes this config runs, in start order (subscribers before their
+/// publishers; the source last, since a subscriber misses what was sent before it connected).
+pub(crate) fn nodes_of(file: &PipelineFile) -> Vec<&'static str> {
+    let mut v = vec!["smooth", "infer", "preprocess"];
+    if file.record.any() {
+        v.push("record");
+    }
+    if file.bridge.enabled {
+        v.push("bridge");
+    }
+    v.push("acquire");
+    v
+}
 
 struct Proc {
     name: &'static str,
@@ -102,7 +113,8 @@ pub fn run(a: RunArgs) -> Result<()> {
     let resolved = std::env::temp_dir().join(format!("mountnet-run-{}.toml", std::process::id()));
     std::fs::write(&resolved, toml::to_string(&file).map_err(|e| anyhow!("config: {e}"))?).with_context(|| format!("{}: cannot write", resolved.display()))?;
     let bin_dir = std::env::current_exe()?.parent().map(Path::to_path_buf).ok_or_else(|| anyhow!("no executable folder"))?;
-    for n in NODES {
+    let nodes = nodes_of(&file);
+    for &n in &nodes {
         let b = bin_dir.join(format!("mountnet-{n}"));
         if !b.exists() {
             bail!("{} not found: build every node with `cargo build --workspace` (or --release)", b.display());
@@ -116,7 +128,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     let estimates = BusSubscriber::<YawEstimate>::new(&node, YAW_ESTIMATE)?;
     let health = BusSubscriber::<Health>::new(&node, HEALTH)?;
     let (log_tx, log_rx) = mpsc::channel::<(&'static str, String)>();
-    let mut procs: Vec<Proc> = NODES.iter().map(|&name| Proc { name, child: None, restarts: 0, next_start: Some(Instant::now()), finished: false }).collect();
+    let mut procs: Vec<Proc> = nodes.iter().map(|&name| Proc { name, child: None, restarts: 0, next_start: Some(Instant::now()), finished: false }).collect();
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     let mut missing = 0u64;

@@ -229,3 +229,21 @@ impl EstimateLine {
         }
     }
 }
+
+/// [`Command::kind`]: forget the learned alignment and re-learn it (like UBX-ESF-RESETALG).
+pub const COMMAND_RESET_ALIGNMENT: u32 = 1;
+
+/// A command to the stage nodes, on `mountnet/cmd`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "shm", derive(ZeroCopySend))]
+pub struct Command {
+    /// Wall-clock time the command was issued, ns since the Unix epoch.
+    pub t_ns: u64,
+    /// Command number.
+    pub seq: u64,
+    /// What to do, see `COMMAND_*`.
+    pub kind: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}

@@ -19,6 +19,8 @@ pub trait Stage {
     type Out;
     /// Process one input.
     fn push(&mut self, input: &Self::In, out: &mut Vec<Self::Out>);
+    /// Forget the learned alignment (a reset command); stages without one ignore it.
+    fn reset_alignment(&mut self) {}
 }
 
 impl Stage for Preprocessor {
@@ -103,6 +105,10 @@ impl InferStage {
 impl Stage for InferStage {
     type In = LevelSample;
     type Out = RawYaw;
+    fn reset_alignment(&mut self) {
+        self.estimator.reset();
+    }
+
     fn push(&mut self, s: &LevelSample, out: &mut Vec<RawYaw>) {
         let Some(step) = self.windower.push(s) else { return };
         let mut raw = RawYaw { t_ns: s.t_ns, seq: self.seq, yaw_rad: f32::NAN, roll: s.roll, pitch: s.pitch, ..Default::default() };
@@ -131,6 +137,10 @@ impl Stage for Smoother {
     type Out = YawEstimate;
     fn push(&mut self, raw: &RawYaw, out: &mut Vec<YawEstimate>) {
         out.push(self.update(raw));
+    }
+
+    fn reset_alignment(&mut self) {
+        self.reset();
     }
 }
 

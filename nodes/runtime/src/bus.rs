@@ -25,6 +25,8 @@ pub const YAW_RAW: &str = "mountnet/yaw/raw";
 pub const YAW_ESTIMATE: &str = "mountnet/yaw/estimate";
 /// Per-node health.
 pub const HEALTH: &str = "mountnet/health";
+/// Commands to the stage nodes (e.g. reset the alignment).
+pub const CMD: &str = "mountnet/cmd";
 
 /// Longest a subscriber sleeps before it looks at its connections again.
 pub const SUBSCRIBER_POLL: Duration = Duration::from_millis(250);
@@ -190,6 +192,17 @@ impl<T: ZeroCopySend + Copy + std::fmt::Debug + 'static> BusSubscriber<T> {
             Err(e) => return Err(anyhow!("wait on '{}': {e:?}", self.topic)),
         }
         self.drain(&mut f)
+    }
+
+    /// The event listener, to attach to a WaitSet that waits on several topics.
+    pub fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service> {
+        &self.listener
+    }
+
+    /// Consume pending wake-ups without waiting, then drain like [`Self::drain`].
+    pub fn ack_and_drain(&self, f: impl FnMut(&T) -> Result<()>) -> Result<usize> {
+        let _ = self.listener.try_wait(|_| {});
+        self.drain(f)
     }
 
     /// Hand every buffered message to `f` without waiting.

@@ -95,6 +95,28 @@ impl RecordConfig {
     }
 }
 
+/// The bridge node: which topics go to Zenoh, and under which vehicle id.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BridgeConfig {
+    /// Start the bridge node.
+    pub enabled: bool,
+    /// Vehicle id in the Zenoh keys `mountnet/<vehicle>/...`.
+    pub vehicle: String,
+    /// Zenoh config file (JSON5), relative to the project root; none = Zenoh defaults.
+    pub zenoh: Option<PathBuf>,
+    /// Republish `mountnet/imu/level` (20 Hz JSON).
+    pub imu_level: bool,
+    /// Republish `mountnet/imu/raw` (device rate, 48-byte binary).
+    pub imu_raw: bool,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        BridgeConfig { enabled: false, vehicle: "demo".into(), zenoh: None, imu_level: true, imu_raw: false }
+    }
+}
+
 /// The whole file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -104,6 +126,9 @@ pub struct PipelineFile {
     /// Recording.
     #[serde(default)]
     pub record: RecordConfig,
+    /// Zenoh bridge.
+    #[serde(default)]
+    pub bridge: BridgeConfig,
     /// Stage parameters (the same as the offline tools use).
     #[serde(default)]
     pub params: PipelineConfig,
@@ -130,6 +155,11 @@ impl PipelineFile {
         if let SourceConfig::Replay { file, .. } = &mut f.source {
             if file.is_relative() {
                 *file = base.join(&*file);
+            }
+        }
+        if let Some(z) = &mut f.bridge.zenoh {
+            if z.is_relative() {
+                *z = base.join(&*z);
             }
         }
         if let Some(out) = &mut f.record.file {

@@ -5,10 +5,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use iceoryx2::prelude::ZeroCopySend;
-use mountnet_core::message::Health;
+use mountnet_core::message::{Command, Health, COMMAND_RESET_ALIGNMENT};
 use mountnet_core::pipeline::Stage;
 
-use crate::bus::{open_node, BusPublisher, BusSubscriber, HEALTH};
+use crate::bus::{open_node, BusPublisher, BusSubscriber, CMD, HEALTH};
 use crate::{GapCounter, TimeGapDetector};
 
 /// Something that carries a sequence number and a time (every message does).
@@ -41,6 +41,7 @@ where
     let sub = BusSubscriber::<S::In>::new(&node, input)?;
     let publ = BusPublisher::<S::Out>::new(&node, output)?;
     let health_pub = BusPublisher::<Health>::new(&node, HEALTH)?;
+    let commands = BusSubscriber::<Command>::new(&node, CMD)?;
     let mut out: Vec<S::Out> = Vec::with_capacity(64);
     let mut gaps = GapCounter::default();
     let mut holes = TimeGapDetector::default();
@@ -69,6 +70,13 @@ where
             for o in &out {
                 publ.send(o)?;
                 health.published += 1;
+            }
+            Ok(())
+        })?;
+        commands.drain(|c| {
+            if c.kind == COMMAND_RESET_ALIGNMENT {
+                stage.reset_alignment();
+                eprintln!("{name}: alignment reset (command {})", c.seq);
             }
             Ok(())
         })?;
