@@ -180,6 +180,10 @@ fn bad_inputs_give_one_line_errors() {
     let f = recording(CLEAN);
     assert_clean_error(&mountnet(&["estimate", short_p.to_str().unwrap(), "--time-col", "time"]), &["short.csv:1:", "unknown column 'time'"]);
 
+    // A quoted header with a newline (found by the CSV fuzzer) still gives one line.
+    let nl = write(&d, "newline.csv", b"\"a\nb\",c\n1,2\n");
+    assert_clean_error(&mountnet(&["estimate", nl.to_str().unwrap()]), &["newline.csv:1:", "unknown column"]);
+
     let unit = mountnet(&["estimate", f.to_str().unwrap(), "--acc-unit", "furlongs"]);
     assert!(!unit.status.success());
     assert!(String::from_utf8_lossy(&unit.stderr).contains("unknown acceleration unit 'furlongs'"));

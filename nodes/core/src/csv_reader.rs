@@ -171,7 +171,8 @@ pub fn read_csv_from<R: std::io::Read>(
     }
     let find = |name: &str| -> Result<usize, InputError> {
         headers.iter().position(|h| h.trim() == name).ok_or_else(|| {
-            let have: Vec<&str> = headers.iter().collect();
+            // Debug-quote the names so a header with a newline stays on one line.
+            let have: Vec<String> = headers.iter().map(|h| if h.chars().any(char::is_control) { format!("{h:?}") } else { h.to_string() }).collect();
             InputError::line(
                 path,
                 1,
