@@ -2,6 +2,7 @@
 //!
 //! Offline commands run the stage code of `mountnet-core` in one process.
 
+mod bench_fleet;
 mod bench_pipeline;
 mod csv_args;
 mod dashboard;
@@ -38,6 +39,8 @@ enum Command {
     Recover(recover::RecoverArgs),
     /// Benchmark the node processes: per-hop and end-to-end latency, CPU and RSS.
     BenchPipeline(bench_pipeline::BenchArgs),
+    /// Simulate a fleet over Zenoh: N vehicles publishing estimates through one router to K subscribers.
+    BenchFleet(bench_fleet::BenchFleetArgs),
     /// Watch live estimates over Zenoh in the terminal.
     Watch(watch::WatchArgs),
     /// Serve a live web dashboard fed from Zenoh.
@@ -64,6 +67,7 @@ fn main() {
         Command::Run(a) => run::run(a),
         Command::Recover(a) => recover::run(a),
         Command::BenchPipeline(a) => bench_pipeline::run(a),
+        Command::BenchFleet(a) => bench_fleet::run(a),
         Command::Watch(a) => watch::run(a),
         Command::Dashboard(a) => dashboard::run(a),
     };

@@ -1,59 +1,34 @@
 //! `mountnet-acquire`: the source node. Publishes raw IMU samples on `mountnet/imu/raw`.
 //!
-//! Source `replay`: a recorded drive (MCAP or CSV) with the recording's own
-//! clock (the injected clock: replays are deterministic), paced at `speed` ×
-//! real time, or as fast as the pipeline takes it with `speed = 0`
-//! (publishers block on full buffers, so nothing is dropped).
+//! The config's `[source]` picks the source:
+//!
+//! - `kind = "replay"` ([`replay`]): a recorded drive with its own clock;
+//! - `kind = "serial"` ([`serial`]): a WitMotion BWT61CL on a serial port,
+//!   stamped with the host's monotonic clock, reconnecting by itself.
 
-use std::time::{Duration, Instant};
+mod replay;
+mod serial;
 
-use anyhow::{bail, Result};
 use clap::Parser;
-use mountnet_core::csv_reader::CsvOptions;
-use mountnet_core::mcap_io::read_drive;
-use mountnet_core::message::{ImuSample, IMU_FLAG_REPLAY};
-use mountnet_runtime::bus::{open_node, BusPublisher, IMU_RAW};
 use mountnet_runtime::config::{PipelineFile, SourceConfig};
 
-/// Acquisition node: replay a drive or read a WitMotion serial device.
+/// Acquisition node: replay a recorded drive, or read a WitMotion BWT61CL on a serial port.
+///
+/// Publishes raw IMU samples on mountnet/imu/raw. The config's [source] picks the source:
+/// kind = "replay" (file, speed) or kind = "serial" (port, baud; baud = 0 probes 115200
+/// then 9600). A serial device that goes away is reopened with backoff until the node is
+/// stopped (SIGINT/SIGTERM, exit 0); counters are logged every 5 s and at exit.
 #[derive(Parser)]
-#[command(version, about)]
+#[command(version)]
 struct Args {
     /// Pipeline config (its `[source]` is used).
     #[arg(long, default_value = "config/pipeline.toml")]
     config: std::path::PathBuf,
-    /// Subscribers to wait for before the first sample (a subscriber misses samples sent before it connected).
+    /// Subscribers to wait for before the first sample (a subscriber misses samples sent
+    /// before it connected). A replay fails after 20 s without them; a serial source waits
+    /// until they come and only then opens the port. 0 = do not wait.
     #[arg(long, default_value_t = 1)]
     wait_subscribers: usize,
-}
-
-fn replay(file: &std::path::Path, speed: f64, wait_subscribers: usize) -> Result<()> {
-    let drive = read_drive(file, &CsvOptions::default())?;
-    let node = open_node("acquire")?;
-    let publ = BusPublisher::<ImuSample>::new(&node, IMU_RAW)?;
-    publ.wait_for_subscribers(&node, wait_subscribers, Duration::from_secs(20))?;
-    eprintln!("acquire: replaying {} ({} samples, {:.1} s) at {}", file.display(), drive.samples.len(), drive.duration_s(), if speed == 0.0 { "full speed".to_string() } else { format!("{speed}× real time") });
-    let start = Instant::now();
-    let t0 = drive.samples.first().map(|s| s.t_ns).unwrap_or(0);
-    for (i, s) in drive.samples.iter().enumerate() {
-        if speed > 0.0 {
-            let due = Duration::from_secs_f64(s.t_ns.saturating_sub(t0) as f64 * 1e-9 / speed);
-            let now = start.elapsed();
-            if due > now && node.wait(due - now).is_err() {
-                eprintln!("acquire: interrupted after {i} samples");
-                return Ok(());
-            }
-        } else if i % 1024 == 0 && node.wait(Duration::ZERO).is_err() {
-            eprintln!("acquire: interrupted after {i} samples");
-            return Ok(());
-        }
-        let mut m = *s;
-        m.seq = i as u64;
-        m.flags |= IMU_FLAG_REPLAY;
-        publ.send(&m)?;
-    }
-    eprintln!("acquire: replay finished: {} samples in {:.2} s", drive.samples.len(), start.elapsed().as_secs_f64());
-    Ok(())
 }
 
 fn main() {
@@ -61,8 +36,8 @@ fn main() {
         let args = Args::parse();
         let cfg = PipelineFile::load(&args.config)?;
         match cfg.source {
-            SourceConfig::Replay { file, speed } => replay(&file, speed, args.wait_subscribers),
-            SourceConfig::Serial { port, .. } => bail!("serial source {}: not in this build yet", port.display()),
+            SourceConfig::Replay { file, speed } => replay::run(&file, speed, args.wait_subscribers),
+            SourceConfig::Serial { port, baud } => serial::run(&port, baud, args.wait_subscribers),
         }
     })
 }

@@ -344,20 +344,96 @@ fn is_cut(e: &McapError) -> bool {
 }
 
 fn read_records<R: Read>(path: &Path, limit: usize, src: &mut R, st: &mut ReadState) -> Result<(), Stop> {
-    let opts = LinearReaderOptions::default()
-        .with_record_length_limit(limit)
-        .with_validate_chunk_crcs(true)
-        .with_validate_data_section_crc(true)
-        .with_validate_summary_section_crc(true);
-    let mut reader = LinearReader::new_with_options(opts);
+    let opts = checked_reader_options(limit).with_validate_data_section_crc(true).with_validate_summary_section_crc(true);
+    let mut records = 0;
+    let result = read_mcap_records(src, opts, &mut records, |opcode, data| drive_record(path, st, opcode, data));
+    st.records = records;
+    result.map_err(|stop| match stop {
+        RecordStop::Mcap(e) => Stop::Mcap(e),
+        RecordStop::Read(e) => Stop::Input(InputError::file(path, format!("read error: {e}"))),
+        RecordStop::Handler(s) => s,
+    })
+}
+
+/// One record of a drive file: channels, `/imu/raw` messages and the drive metadata are used.
+fn drive_record(path: &Path, st: &mut ReadState, opcode: u8, data: &[u8]) -> Result<(), Stop> {
+    // Parse only the records we use; the rest (indexes, attachments…) are skipped.
+    if !matches!(opcode, op::CHANNEL | op::MESSAGE | op::METADATA) {
+        return Ok(());
+    }
+    match mcap::parse_record(opcode, data)? {
+        Record::Channel(ch) => {
+            if ch.topic == IMU_RAW_TOPIC && !st.imu_channels.contains(&ch.id) {
+                if ch.message_encoding != "json" {
+                    let msg = format!("channel {IMU_RAW_TOPIC} has message encoding '{}', expected 'json'", ch.message_encoding);
+                    return Err(Stop::Input(InputError::file(path, msg)));
+                }
+                st.imu_channels.push(ch.id);
+            }
+            st.channels.insert(ch.id, ch.topic);
+        }
+        Record::Message { header, data } => {
+            if !st.channels.contains_key(&header.channel_id) {
+                return Err(McapError::UnknownChannel(header.sequence, header.channel_id).into());
+            }
+            if st.imu_channels.contains(&header.channel_id) {
+                let i = st.drive.samples.len() as u64;
+                let m: ImuRawJson = serde_json::from_slice(&data).map_err(|e| {
+                    let msg = format!("{IMU_RAW_TOPIC} message {i} is not valid {IMU_RAW_SCHEMA_NAME} JSON: {e}");
+                    Stop::Input(InputError::line(path, i, msg))
+                })?;
+                let (s, v) = m.split();
+                st.drive.samples.push(s);
+                st.drive.speed.push(v);
+            }
+        }
+        Record::Metadata(m) if m.name == DRIVE_METADATA && st.meta.is_none() => st.meta = Some(m.metadata),
+        _ => {}
+    }
+    Ok(())
+}
+
+/// Why [`read_mcap_records`] stopped before the end of its input.
+#[derive(Debug)]
+pub enum RecordStop<E> {
+    /// The MCAP data is damaged or cut short here.
+    Mcap(McapError),
+    /// Reading the input failed.
+    Read(std::io::Error),
+    /// The record handler returned an error.
+    Handler(E),
+}
+
+/// Reader options for untrusted input of `limit` bytes: chunk CRCs are checked and no
+/// record may claim more than `limit` bytes (so a damaged length field cannot make the
+/// reader allocate more than the input holds).
+pub fn checked_reader_options(limit: usize) -> LinearReaderOptions {
+    LinearReaderOptions::default().with_record_length_limit(limit).with_validate_chunk_crcs(true)
+}
+
+/// Hand every record of an MCAP stream to `f` as (opcode, body), in file order, with the
+/// records inside chunks unpacked (chunks are decompressed as a stream, so the records of a
+/// chunk cut short are handed over up to the cut). `records` counts the records handed over,
+/// also when reading stops early, so a caller can tell "not MCAP at all" from "cut short".
+///
+/// Reading stops at the first damaged or missing byte, or the first handler error;
+/// everything before it has been handed over. Parse a record with [`mcap::parse_record`].
+/// Used by the drive reader and by [`recover_mcap`].
+pub fn read_mcap_records<R: Read, E>(
+    src: &mut R,
+    options: LinearReaderOptions,
+    records: &mut u64,
+    mut f: impl FnMut(u8, &[u8]) -> Result<(), E>,
+) -> Result<(), RecordStop<E>> {
+    let mut reader = LinearReader::new_with_options(options);
     while let Some(event) = reader.next_event() {
-        let (opcode, data) = match event? {
+        let (opcode, data) = match event.map_err(RecordStop::Mcap)? {
             LinearReadEvent::ReadRequest(need) => {
                 let n = loop {
                     match src.read(reader.insert(need)) {
                         Ok(n) => break n,
                         Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                        Err(e) => return Err(Stop::Input(InputError::file(path, format!("read error: {e}")))),
+                        Err(e) => return Err(RecordStop::Read(e)),
                     }
                 };
                 reader.notify_read(n);
@@ -365,40 +441,8 @@ fn read_records<R: Read>(path: &Path, limit: usize, src: &mut R, st: &mut ReadSt
             }
             LinearReadEvent::Record { opcode, data } => (opcode, data),
         };
-        st.records += 1;
-        // Parse only the records we use; the rest (indexes, attachments…) are skipped.
-        if !matches!(opcode, op::CHANNEL | op::MESSAGE | op::METADATA) {
-            continue;
-        }
-        match mcap::parse_record(opcode, data)? {
-            Record::Channel(ch) => {
-                if ch.topic == IMU_RAW_TOPIC && !st.imu_channels.contains(&ch.id) {
-                    if ch.message_encoding != "json" {
-                        let msg = format!("channel {IMU_RAW_TOPIC} has message encoding '{}', expected 'json'", ch.message_encoding);
-                        return Err(Stop::Input(InputError::file(path, msg)));
-                    }
-                    st.imu_channels.push(ch.id);
-                }
-                st.channels.insert(ch.id, ch.topic);
-            }
-            Record::Message { header, data } => {
-                if !st.channels.contains_key(&header.channel_id) {
-                    return Err(McapError::UnknownChannel(header.sequence, header.channel_id).into());
-                }
-                if st.imu_channels.contains(&header.channel_id) {
-                    let i = st.drive.samples.len() as u64;
-                    let m: ImuRawJson = serde_json::from_slice(&data).map_err(|e| {
-                        let msg = format!("{IMU_RAW_TOPIC} message {i} is not valid {IMU_RAW_SCHEMA_NAME} JSON: {e}");
-                        Stop::Input(InputError::line(path, i, msg))
-                    })?;
-                    let (s, v) = m.split();
-                    st.drive.samples.push(s);
-                    st.drive.speed.push(v);
-                }
-            }
-            Record::Metadata(m) if m.name == DRIVE_METADATA && st.meta.is_none() => st.meta = Some(m.metadata),
-            _ => {}
-        }
+        *records += 1;
+        f(opcode, data).map_err(RecordStop::Handler)?;
     }
     Ok(())
 }
@@ -417,6 +461,467 @@ pub fn read_drive(path: &Path, csv: &CsvOptions) -> Result<Drive, InputError> {
         }
     }
     Ok(drive)
+}
+
+// ---------------------------------------------------------------------------
+// Recordings of the edge pipeline (`mountnet-record`): one JSON topic per edge.
+// ---------------------------------------------------------------------------
+
+/// Topic of the levelled 20 Hz samples in a recording.
+pub const IMU_LEVEL_TOPIC: &str = "/imu/level";
+/// Topic of the raw estimator output in a recording.
+pub const YAW_RAW_TOPIC: &str = "/yaw/raw";
+/// Topic of the smoothed estimate in a recording.
+pub const YAW_ESTIMATE_TOPIC: &str = "/yaw/estimate";
+/// Topic of the node health reports in a recording.
+pub const HEALTH_TOPIC: &str = "/health";
+
+/// Schema name of `/imu/level` messages.
+pub const IMU_LEVEL_SCHEMA_NAME: &str = "mountnet.LevelSample";
+/// Schema name of `/yaw/raw` messages.
+pub const YAW_RAW_SCHEMA_NAME: &str = "mountnet.RawYaw";
+/// Schema name of `/yaw/estimate` messages.
+pub const YAW_ESTIMATE_SCHEMA_NAME: &str = "mountnet.YawEstimate";
+/// Schema name of `/health` messages.
+pub const HEALTH_SCHEMA_NAME: &str = "mountnet.Health";
+
+/// JSON Schema of a [`crate::message::LevelSample`] in a recording. Non-finite floats are `null`.
+pub const IMU_LEVEL_SCHEMA: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "mountnet.LevelSample",
+  "description": "One preprocessed 20 Hz sample in the levelled frame (x' = sensor x projected, z' = up), gravity removed. Non-finite values are null.",
+  "type": "object",
+  "properties": {
+    "t_ns": { "type": "integer", "minimum": 0, "description": "Time of the output tick on the pipeline clock, ns (a multiple of 50 ms)" },
+    "seq": { "type": "integer", "minimum": 0, "description": "Output sequence number" },
+    "acc": { "type": "array", "items": { "type": ["number", "null"] }, "minItems": 3, "maxItems": 3, "description": "Levelled specific force minus g, x' y' z', m/s^2" },
+    "gyro": { "type": "array", "items": { "type": ["number", "null"] }, "minItems": 3, "maxItems": 3, "description": "Levelled angular rate x' y' z', rad/s; gyro[2] is the yaw rate about up" },
+    "roll": { "type": ["number", "null"], "description": "Roll of the sensor relative to level, rad" },
+    "pitch": { "type": ["number", "null"], "description": "Pitch of the sensor relative to level, rad" },
+    "segment": { "type": "integer", "minimum": 0, "description": "Continuous-data segment id; it increases after every gap" }
+  },
+  "required": ["t_ns", "seq", "acc", "gyro", "roll", "pitch", "segment"]
+}"#;
+
+/// JSON Schema of a [`crate::message::RawYaw`] in a recording. Non-finite floats are `null`.
+pub const YAW_RAW_SCHEMA: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "mountnet.RawYaw",
+  "description": "The estimator output for one 0.5 s step. Non-finite values are null.",
+  "type": "object",
+  "properties": {
+    "t_ns": { "type": "integer", "minimum": 0, "description": "Time of the newest sample of the window, ns" },
+    "seq": { "type": "integer", "minimum": 0, "description": "Step sequence number" },
+    "yaw_rad": { "type": ["number", "null"], "description": "Yaw mounting angle, rad in (-pi, pi]; null when there is none" },
+    "vector": { "type": "array", "items": { "type": ["number", "null"] }, "minItems": 2, "maxItems": 2, "description": "Evidence vector (cos, sin) scaled by its weight" },
+    "confidence": { "type": ["number", "null"], "description": "Confidence in [0, 1]" },
+    "roll": { "type": ["number", "null"], "description": "Roll from levelling at the window's end, rad" },
+    "pitch": { "type": ["number", "null"], "description": "Pitch from levelling at the window's end, rad" },
+    "flags": { "type": "integer", "minimum": 0, "description": "Bit flags: 1 = valid, 2 = moving, 4 = full window" }
+  },
+  "required": ["t_ns", "seq", "yaw_rad", "vector", "confidence", "roll", "pitch", "flags"]
+}"#;
+
+/// JSON Schema of a [`crate::message::YawEstimate`] in a recording, with derived
+/// `yaw_deg`, `raw_yaw_deg` and `state_name` for plotting. Non-finite floats are `null`.
+pub const YAW_ESTIMATE_SCHEMA: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "mountnet.YawEstimate",
+  "description": "The smoothed mounting estimate, every 0.5 s. Non-finite values are null.",
+  "type": "object",
+  "properties": {
+    "t_ns": { "type": "integer", "minimum": 0, "description": "Time of the step on the pipeline clock, ns" },
+    "seq": { "type": "integer", "minimum": 0, "description": "Step sequence number" },
+    "yaw_rad": { "type": ["number", "null"], "description": "Smoothed yaw mounting angle, rad in (-pi, pi]; null when there is none" },
+    "raw_yaw_rad": { "type": ["number", "null"], "description": "Raw estimator output of this step, rad; null when there is none" },
+    "roll": { "type": ["number", "null"], "description": "Roll from levelling, rad" },
+    "pitch": { "type": ["number", "null"], "description": "Pitch from levelling, rad" },
+    "quat": { "type": "array", "items": { "type": ["number", "null"] }, "minItems": 4, "maxItems": 4, "description": "Mounting rotation sensor -> vehicle (x fwd, y left, z up) as w, x, y, z" },
+    "confidence": { "type": ["number", "null"], "description": "Confidence in [0, 1]" },
+    "state": { "type": "integer", "minimum": 0, "maximum": 2, "description": "0 = warming_up, 1 = tracking, 2 = stationary" },
+    "n": { "type": "integer", "minimum": 0, "description": "Updates that went into the smoother so far" },
+    "yaw_deg": { "type": ["number", "null"], "description": "yaw_rad in degrees, (-180, 180]; null when there is none" },
+    "raw_yaw_deg": { "type": ["number", "null"], "description": "raw_yaw_rad in degrees, (-180, 180]; null when there is none" },
+    "state_name": { "type": "string", "enum": ["warming_up", "tracking", "stationary"], "description": "The state by name" }
+  },
+  "required": ["t_ns", "seq", "yaw_rad", "raw_yaw_rad", "roll", "pitch", "quat", "confidence", "state", "n", "yaw_deg", "raw_yaw_deg", "state_name"]
+}"#;
+
+/// JSON Schema of a [`crate::message::Health`] report in a recording.
+pub const HEALTH_SCHEMA: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "mountnet.Health",
+  "description": "Per-node health, about once a second per node. Non-finite values are null.",
+  "type": "object",
+  "properties": {
+    "t_ns": { "type": "integer", "minimum": 0, "description": "Pipeline time of the newest input the node handled, ns (0 before any)" },
+    "seq": { "type": "integer", "minimum": 0, "description": "Report number of this node" },
+    "node": { "type": "string", "description": "Node name" },
+    "received": { "type": "integer", "minimum": 0, "description": "Inputs received" },
+    "published": { "type": "integer", "minimum": 0, "description": "Outputs published" },
+    "dropped": { "type": "integer", "minimum": 0, "description": "Inputs dropped (invalid values, timestamps going backwards)" },
+    "missing": { "type": "integer", "minimum": 0, "description": "Inputs that never arrived" },
+    "rate_hz": { "type": ["number", "null"], "description": "Input rate over the last report interval, Hz" }
+  },
+  "required": ["t_ns", "seq", "node", "received", "published", "dropped", "missing", "rate_hz"]
+}"#;
+
+/// What [`recover_mcap`] read and wrote.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct McapRecovery {
+    /// Size of the input, bytes.
+    pub input_bytes: u64,
+    /// The input had a footer (its writer finished it).
+    pub had_footer: bool,
+    /// Schemas, channels, metadata records and attachments written.
+    pub schemas: u64,
+    /// See `schemas`.
+    pub channels: u64,
+    /// See `schemas`.
+    pub metadata: u64,
+    /// See `schemas`.
+    pub attachments: u64,
+    /// Messages written, by topic.
+    pub messages: BTreeMap<String, u64>,
+    /// Messages dropped because their channel record was not readable.
+    pub orphan_messages: u64,
+    /// Complete records that failed to decode (bad CRC, bad compression) and were skipped.
+    pub damaged_records: u64,
+    /// Their size, bytes.
+    pub damaged_bytes: u64,
+    /// The first such error.
+    pub first_damage: Option<String>,
+    /// Offset where the incomplete record at the end of the input starts (`input_bytes`
+    /// when the input ends on a record boundary).
+    pub tail_offset: u64,
+    /// Bytes of that incomplete record (0 when there is none).
+    pub tail_bytes: u64,
+    /// What the incomplete record is, when there is one.
+    pub tail_kind: Option<String>,
+    /// Messages salvaged from it (the records that decode before the cut; not CRC-checked).
+    pub tail_messages: u64,
+    /// Size of the written file, bytes.
+    pub output_bytes: u64,
+}
+
+impl McapRecovery {
+    /// All messages written.
+    pub fn total_messages(&self) -> u64 {
+        self.messages.values().sum()
+    }
+}
+
+/// Where recovered records go: the writer (created at the input's header record), and the
+/// ids and counts seen.
+struct Recovering<W: Write + Seek> {
+    writer: Option<mcap::Writer<W>>,
+    sink: Option<W>,
+    schemas: std::collections::HashSet<u16>,
+    channels: HashMap<u16, String>,
+    data_end: bool,
+    report: McapRecovery,
+}
+
+fn recovery_write_options(profile: &str) -> WriteOptions {
+    WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        .compression_threads(0)
+        .profile(profile)
+        .library(format!("mountnet/{} recover ({})", env!("CARGO_PKG_VERSION"), mcap::LIBRARY_IDENTIFIER))
+}
+
+impl<W: Write + Seek> Recovering<W> {
+    fn writer(&mut self, profile: &str) -> Result<&mut mcap::Writer<W>, McapError> {
+        if self.writer.is_none() {
+            let sink = self.sink.take().expect("the output is only taken once");
+            self.writer = Some(recovery_write_options(profile).create(sink)?);
+        }
+        Ok(self.writer.as_mut().expect("just created"))
+    }
+
+    /// Write one record read from the input; returns whether it was a message.
+    fn apply(&mut self, opcode: u8, body: &[u8]) -> Result<bool, McapError> {
+        if self.data_end {
+            return Ok(false);
+        }
+        // A record the crate cannot parse was already counted as damage by the caller's
+        // CRC check; here an unparsable record is simply skipped.
+        let Ok(record) = mcap::parse_record(opcode, body) else { return Ok(false) };
+        match record {
+            Record::Header(h) => {
+                self.writer(&h.profile)?;
+            }
+            Record::Schema { header, data } => {
+                let w = self.writer("")?;
+                // A repeated id with other content conflicts: keep the first.
+                if header.id != 0 && w.add_schema_with_id(header.id, &header.name, &header.encoding, &data).is_ok() && self.schemas.insert(header.id) {
+                    self.report.schemas += 1;
+                }
+            }
+            Record::Channel(ch) => {
+                let schema = if self.schemas.contains(&ch.schema_id) { ch.schema_id } else { 0 };
+                let known = self.channels.contains_key(&ch.id);
+                let w = self.writer("")?;
+                if !known && w.add_channel_with_id(ch.id, schema, &ch.topic, &ch.message_encoding, &ch.metadata).is_ok() {
+                    self.report.channels += 1;
+                    self.channels.insert(ch.id, ch.topic);
+                }
+            }
+            Record::Message { header, data } => {
+                let Some(topic) = self.channels.get(&header.channel_id) else {
+                    self.report.orphan_messages += 1;
+                    return Ok(false);
+                };
+                *self.report.messages.entry(topic.clone()).or_default() += 1;
+                self.writer("")?.write_to_known_channel(&header, &data)?;
+                return Ok(true);
+            }
+            Record::Metadata(m) => {
+                self.writer("")?.write_metadata(&m)?;
+                self.report.metadata += 1;
+            }
+            Record::Attachment { header, data, .. } => {
+                let w = self.writer("")?;
+                w.start_attachment(data.len() as u64, header)?;
+                w.put_attachment_bytes(&data)?;
+                w.finish_attachment()?;
+                self.report.attachments += 1;
+            }
+            // The summary section is rebuilt by the writer.
+            Record::DataEnd(_) => self.data_end = true,
+            _ => {}
+        }
+        Ok(false)
+    }
+}
+
+/// Offsets inside a chunk record (from its opcode byte) of the header fields.
+const CHUNK_UNCOMPRESSED_CRC_AT: usize = 9 + 24;
+const CHUNK_COMPRESSION_LEN_AT: usize = 9 + 28;
+
+/// Turn the record of a chunk whose writer died before finishing it (length fields still
+/// the writer's placeholder `!0`) into a chunk that ends where the bytes end, so the
+/// reader decodes as much of it as there is. Returns false when even its header is cut.
+fn close_open_chunk(rec: &mut [u8]) -> bool {
+    if rec.len() < CHUNK_COMPRESSION_LEN_AT + 4 {
+        return false;
+    }
+    let cl = u32::from_le_bytes(rec[CHUNK_COMPRESSION_LEN_AT..CHUNK_COMPRESSION_LEN_AT + 4].try_into().unwrap()) as usize;
+    let Some(size_at) = (CHUNK_COMPRESSION_LEN_AT + 4).checked_add(cl) else { return false };
+    if rec.len() < size_at + 8 {
+        return false;
+    }
+    let body_len = (rec.len() - 9) as u64;
+    let compressed = (rec.len() - size_at - 8) as u64;
+    rec[1..9].copy_from_slice(&body_len.to_le_bytes());
+    // No CRC to check against: the writer computes it at the end.
+    rec[CHUNK_UNCOMPRESSED_CRC_AT..CHUNK_UNCOMPRESSED_CRC_AT + 4].copy_from_slice(&0u32.to_le_bytes());
+    rec[size_at..size_at + 8].copy_from_slice(&compressed.to_le_bytes());
+    true
+}
+
+/// The longest record `rec` (a top-level record from its opcode byte) may contain: its own
+/// length, or for a chunk its uncompressed size (capped at 1 GiB; for a chunk its writer
+/// never finished, whose size is unknown, 64 times its compressed bytes, at least 16 MiB).
+fn record_limit(rec: &[u8]) -> usize {
+    let mut limit = rec.len() as u64;
+    if rec.first() == Some(&op::CHUNK) && rec.len() >= 9 + 24 {
+        let uncompressed = u64::from_le_bytes(rec[9 + 16..9 + 24].try_into().unwrap());
+        let bound = if uncompressed == u64::MAX { limit.saturating_mul(64).max(16 << 20) } else { uncompressed.min(1 << 30) };
+        limit = limit.max(bound);
+    }
+    usize::try_from(limit).unwrap_or(usize::MAX)
+}
+
+/// Records as (opcode, body).
+type RawRecords = Vec<(u8, Vec<u8>)>;
+
+/// Decode one top-level record (`rec` starts at its opcode) into its records; `Err` holds
+/// what was decoded before the error, and the error.
+fn decode_top_record(rec: &[u8], check_crc: bool) -> Result<RawRecords, (RawRecords, String)> {
+    let opts = LinearReaderOptions::default()
+        .with_skip_start_magic(true)
+        .with_skip_end_magic(true)
+        .with_record_length_limit(record_limit(rec))
+        .with_validate_chunk_crcs(check_crc);
+    let mut out = Vec::new();
+    let mut n = 0;
+    let mut src = rec;
+    // Belt against a panic in the mcap crate on damaged input, as for drives.
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        read_mcap_records(&mut src, opts, &mut n, |op, body| -> Result<(), std::convert::Infallible> {
+            out.push((op, body.to_vec()));
+            Ok(())
+        })
+    }));
+    match r {
+        Ok(Ok(())) => Ok(out),
+        Ok(Err(RecordStop::Mcap(e))) => Err((out, e.to_string())),
+        Ok(Err(RecordStop::Read(e))) => Err((out, e.to_string())),
+        Ok(Err(RecordStop::Handler(never))) => match never {},
+        Err(_) => Err((Vec::new(), "the MCAP reader failed on this record".into())),
+    }
+}
+
+/// Read a possibly damaged or truncated MCAP file (no footer, cut inside a chunk, a chunk
+/// its writer never finished) and write every readable record to `output` as a valid,
+/// finished MCAP file: schemas and channels with their ids, metadata, attachments and
+/// messages in file order; indexes and the summary are rebuilt.
+///
+/// The input is walked record by record along its top-level framing. A complete record
+/// must decode and pass its CRC, or it is skipped as damaged (and counted) and the walk
+/// goes on with the next one. The incomplete record at the end, if any, is decoded as far
+/// as its bytes go: a chunk cut short yields the records before the cut, and a chunk whose
+/// writer was killed (placeholder lengths) is closed at the end of the bytes first. Those
+/// records cannot be CRC-checked. The output is written to `output.tmp` and renamed when
+/// complete. Errors name the file.
+pub fn recover_mcap(input: &Path, output: &Path) -> Result<McapRecovery, InputError> {
+    let same = match (input.canonicalize(), output.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    if same {
+        return Err(InputError::file(output, "the output would overwrite the input; choose another --out"));
+    }
+    let file = File::open(input).map_err(|e| InputError::file(input, format!("cannot open: {e}")))?;
+    let len = file.metadata().map_err(|e| InputError::file(input, format!("cannot read: {e}")))?.len();
+    let mut src = BufReader::with_capacity(1 << 16, file);
+    let mut magic = [0u8; 8];
+    let mut got = 0;
+    while got < 8 {
+        match src.read(&mut magic[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(InputError::file(input, format!("read error: {e}"))),
+        }
+    }
+    if got < 8 || magic != *mcap::MAGIC {
+        return Err(InputError::file(input, "not an MCAP file (no MCAP magic at the start)"));
+    }
+    let tmp = tmp_path(output);
+    let out = File::create(&tmp).map_err(|e| InputError::file(output, format!("cannot create {}: {e}", tmp.display())))?;
+    let mut st = Recovering {
+        writer: None,
+        sink: Some(BufWriter::new(out)),
+        schemas: Default::default(),
+        channels: HashMap::new(),
+        data_end: false,
+        report: McapRecovery { input_bytes: len, tail_offset: len, ..McapRecovery::default() },
+    };
+    let result = recover_into(input, &mut src, len, &mut st).and_then(|()| {
+        let mut w = match st.writer.take() {
+            Some(w) => w,
+            None => recovery_write_options("").create(st.sink.take().expect("unused output")).map_err(|e| InputError::file(output, format!("cannot write MCAP: {e}")))?,
+        };
+        w.finish().map_err(|e| InputError::file(output, format!("cannot write MCAP: {e}")))?;
+        let f = w.into_inner().into_inner().map_err(|e| InputError::file(output, format!("cannot write: {}", e.error())))?;
+        f.sync_all().map_err(|e| InputError::file(output, format!("cannot write: {e}")))?;
+        st.report.output_bytes = f.metadata().map(|m| m.len()).unwrap_or(0);
+        std::fs::rename(&tmp, output).map_err(|e| InputError::file(output, format!("cannot rename {} to it: {e}", tmp.display())))
+    });
+    if let Err(e) = result {
+        drop(st);
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    Ok(st.report)
+}
+
+fn recover_into<R: Read + Seek, W: Write + Seek>(input: &Path, src: &mut R, len: u64, st: &mut Recovering<W>) -> Result<(), InputError> {
+    let read_err = |e: std::io::Error| InputError::file(input, format!("read error: {e}"));
+    let write_err = |e: McapError| InputError::file(input, format!("cannot write the recovered MCAP: {e}"));
+    let mut off = 8u64;
+    let mut buf = Vec::new();
+    while off < len {
+        let left = len - off;
+        let mut head = [0u8; 9];
+        if left >= 9 {
+            src.seek(std::io::SeekFrom::Start(off)).map_err(read_err)?;
+            src.read_exact(&mut head).map_err(read_err)?;
+        }
+        let opcode = head[0];
+        let body = u64::from_le_bytes(head[1..9].try_into().unwrap());
+        let open_chunk = left >= 9 && opcode == op::CHUNK && body == u64::MAX;
+        if left < 9 || open_chunk || body > left - 9 {
+            // The incomplete record at the end.
+            st.report.tail_offset = off;
+            st.report.tail_bytes = left;
+            st.report.tail_kind = Some(if left < 9 {
+                "a record cut inside its opcode and length".to_string()
+            } else if open_chunk {
+                "a chunk its writer never finished".to_string()
+            } else {
+                format!("a {} record cut short ({} of its {} bytes)", op_name(opcode), left, body.saturating_add(9))
+            });
+            buf.clear();
+            src.seek(std::io::SeekFrom::Start(off)).map_err(read_err)?;
+            src.take(left).read_to_end(&mut buf).map_err(read_err)?;
+            if open_chunk && !close_open_chunk(&mut buf) {
+                break;
+            }
+            if left >= 9 && !st.data_end {
+                let recs = match decode_top_record(&buf, false) {
+                    Ok(r) => r,
+                    Err((r, _)) => r,
+                };
+                for (op, body) in recs {
+                    if st.apply(op, &body).map_err(write_err)? {
+                        st.report.tail_messages += 1;
+                    }
+                }
+            }
+            break;
+        }
+        let total = 9 + body;
+        if opcode == op::FOOTER {
+            st.report.had_footer = true;
+            break;
+        }
+        // Past the data section only the summary follows: the writer rebuilds it.
+        if !st.data_end {
+            buf.clear();
+            buf.extend_from_slice(&head);
+            src.take(body).read_to_end(&mut buf).map_err(read_err)?;
+            match decode_top_record(&buf, true) {
+                Ok(recs) => {
+                    for (op, body) in recs {
+                        st.apply(op, &body).map_err(write_err)?;
+                    }
+                }
+                Err((_, e)) => {
+                    st.report.damaged_records += 1;
+                    st.report.damaged_bytes += total;
+                    if st.report.first_damage.is_none() {
+                        st.report.first_damage = Some(format!("{} record at byte {off}: {e}", op_name(opcode)));
+                    }
+                }
+            }
+        }
+        off += total;
+    }
+    Ok(())
+}
+
+fn op_name(opcode: u8) -> String {
+    match opcode {
+        op::HEADER => "header".into(),
+        op::FOOTER => "footer".into(),
+        op::SCHEMA => "schema".into(),
+        op::CHANNEL => "channel".into(),
+        op::MESSAGE => "message".into(),
+        op::CHUNK => "chunk".into(),
+        op::MESSAGE_INDEX => "message index".into(),
+        op::CHUNK_INDEX => "chunk index".into(),
+        op::ATTACHMENT => "attachment".into(),
+        op::ATTACHMENT_INDEX => "attachment index".into(),
+        op::STATISTICS => "statistics".into(),
+        op::METADATA => "metadata".into(),
+        op::METADATA_INDEX => "metadata index".into(),
+        op::SUMMARY_OFFSET => "summary offset".into(),
+        op::DATA_END => "data end".into(),
+        other => format!("unknown (opcode 0x{other:02x})"),
+    }
 }
 
 #[cfg(test)]
@@ -591,4 +1096,129 @@ mod tests {
         assert!(prefixes > 0, "no truncated file gave its readable messages");
         std::fs::remove_dir_all(&dir).unwrap();
     }
+
+    /// A drive-like file of `n` samples in chunks of `per_chunk` (the samples from
+    /// `open_from` on stay in one chunk that is never ended unless `finish`), written with `compression`
+    /// straight to the file (no buffer), so `std::mem::forget` on the writer leaves exactly
+    /// what a killed writer leaves.
+    fn chunked_file(p: &Path, n: u64, per_chunk: u64, open_from: u64, compression: Option<Compression>, finish: bool) -> Vec<ImuSample> {
+        let opts = WriteOptions::new().compression(compression).compression_threads(0).chunk_size(None);
+        let mut w = opts.create(File::create(p).unwrap()).unwrap();
+        w.write_metadata(&Metadata { name: DRIVE_METADATA.into(), metadata: drive_meta_to_map(&synthetic().meta) }).unwrap();
+        let schema = w.add_schema(IMU_RAW_SCHEMA_NAME, "jsonschema", IMU_RAW_SCHEMA.as_bytes()).unwrap();
+        let ch = w.add_channel(schema, IMU_RAW_TOPIC, "json", &BTreeMap::new()).unwrap();
+        let mut samples = Vec::new();
+        for i in 0..n {
+            let s = ImuSample { t_ns: i * 10_000_000, seq: i, acc: [i as f32 * 0.001, 1.0, 9.8], gyro: [0.0, 0.01, -(i as f32) * 1e-4], flags: 1 };
+            let data = serde_json::to_vec(&ImuRawJson::new(&s, f32::NAN)).unwrap();
+            w.write_to_known_channel(&MessageHeader { channel_id: ch, sequence: i as u32, log_time: s.t_ns, publish_time: s.t_ns }, &data).unwrap();
+            samples.push(s);
+            if (i + 1) % per_chunk == 0 && i < open_from {
+                w.flush().unwrap();
+            }
+        }
+        if finish {
+            w.finish().unwrap();
+        } else {
+            std::mem::forget(w);
+        }
+        samples
+    }
+
+    fn recovered_samples(out: &Path) -> Vec<ImuSample> {
+        let r = read_drive_mcap_report(out).unwrap();
+        assert!(r.truncated.is_none(), "the recovered file is finished");
+        r.drive.samples
+    }
+
+    #[test]
+    fn recover_a_file_cut_anywhere_gives_a_finished_prefix() {
+        let dir = tmp_dir("rec-cut");
+        let good = dir.join("good.mcap");
+        let samples = chunked_file(&good, 1200, 100, u64::MAX, Some(Compression::Zstd), true);
+        let bytes = std::fs::read(&good).unwrap();
+        let p = dir.join("cut.mcap");
+        let out = dir.join("out.mcap");
+        let whole = recover_mcap(&good, &out).unwrap();
+        assert!(whole.had_footer && whole.tail_kind.is_none() && whole.damaged_records == 0, "{whole:?}");
+        assert_eq!(whole.messages[IMU_RAW_TOPIC], 1200);
+        assert_eq!(recovered_samples(&out), samples);
+        let mut last = 0;
+        for cut in (8..bytes.len()).step_by(211).chain([bytes.len() - 1]) {
+            std::fs::write(&p, &bytes[..cut]).unwrap();
+            let r = recover_mcap(&p, &out).unwrap_or_else(|e| panic!("cut at {cut}: {e}"));
+            let n = r.messages.get(IMU_RAW_TOPIC).copied().unwrap_or(0);
+            assert!(n >= last, "cut at {cut}: {n} < {last}");
+            last = n;
+            assert_eq!(r.damaged_records, 0, "cut at {cut}: {r:?}");
+            assert_eq!(r.tail_offset + r.tail_bytes, cut as u64);
+            if n > 0 {
+                assert_eq!(recovered_samples(&out), samples[..n as usize], "cut at {cut}");
+            }
+        }
+        assert_eq!(last, 1200, "a file cut inside its summary keeps every message");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn recover_salvages_a_chunk_its_writer_never_finished() {
+        let dir = tmp_dir("rec-open");
+        for compression in [None, Some(Compression::Zstd)] {
+            let p = dir.join("killed.mcap");
+            let out = dir.join("out.mcap");
+            // 3 finished chunks of 100, then an open one of 2000 (~250 kB: zstd has written
+            // its first blocks by then).
+            let samples = chunked_file(&p, 2300, 100, 300, compression, false);
+            let r = recover_mcap(&p, &out).unwrap();
+            assert!(!r.had_footer);
+            assert_eq!(r.tail_kind.as_deref(), Some("a chunk its writer never finished"), "{r:?}");
+            let n = r.messages[IMU_RAW_TOPIC];
+            assert_eq!(n, 300 + r.tail_messages);
+            eprintln!("{compression:?}: {} of the open chunk's 2000 messages salvaged", r.tail_messages);
+            assert!(r.tail_messages > 1000, "{compression:?}: only {} of the open chunk's 2000 messages salvaged", r.tail_messages);
+            assert_eq!(recovered_samples(&out), samples[..n as usize]);
+            assert_eq!(r.metadata, 1);
+            assert_eq!(read_drive_mcap(&out).unwrap().meta, synthetic().meta);
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn recover_skips_a_damaged_chunk_and_keeps_the_rest() {
+        let dir = tmp_dir("rec-bad");
+        let p = dir.join("f.mcap");
+        let samples = chunked_file(&p, 500, 100, u64::MAX, Some(Compression::Zstd), true);
+        let mut bytes = std::fs::read(&p).unwrap();
+        // Flip a byte inside the compressed data of the third chunk.
+        let mut chunks = Vec::new();
+        let mut off = 8;
+        while off + 9 <= bytes.len() {
+            let len = u64::from_le_bytes(bytes[off + 1..off + 9].try_into().unwrap()) as usize;
+            if bytes[off] == op::CHUNK {
+                chunks.push(off);
+            }
+            if bytes[off] == op::DATA_END {
+                break;
+            }
+            off += 9 + len;
+        }
+        assert_eq!(chunks.len(), 5);
+        bytes[chunks[2] + 9 + 80] ^= 0x55;
+        std::fs::write(&p, &bytes).unwrap();
+        let out = dir.join("out.mcap");
+        let r = recover_mcap(&p, &out).unwrap();
+        assert_eq!(r.damaged_records, 1, "{r:?}");
+        assert!(r.first_damage.as_deref().unwrap().starts_with("chunk record at byte"), "{r:?}");
+        assert_eq!(r.messages[IMU_RAW_TOPIC], 400, "{r:?}");
+        let got = recovered_samples(&out);
+        assert!(got.iter().all(|s| samples.contains(s)));
+        // Output never overwrites input; errors name the file.
+        let e = recover_mcap(&p, &p).unwrap_err().to_string();
+        assert!(e.contains("f.mcap") && e.contains("overwrite"), "{e}");
+        std::fs::write(&p, b"not mcap").unwrap();
+        let e = recover_mcap(&p, &out).unwrap_err().to_string();
+        assert!(e.starts_with(&p.display().to_string()) && e.contains("not an MCAP file"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
 }
