@@ -254,3 +254,16 @@ fn eval_writes_table_json_and_plots() {
     std::fs::remove_dir_all(&d).ok();
     std::fs::remove_dir_all(&d2).ok();
 }
+
+/// Inputs found by the MCAP fuzzer: a 29- or 35-byte file whose string length
+/// field says 3 GiB. Run under a 1 GiB address-space limit, as on a small edge
+/// box: the reader must refuse them with a one-line error, not try to allocate.
+#[test]
+fn fuzzer_found_mcap_length_bombs_are_refused_under_a_memory_limit() {
+    for f in ["oom-channel-topic-len-29B.mcap", "oom-metadata-string-len-35B.mcap"] {
+        let p = root().join("tests/fixtures/fuzz").join(f);
+        let bin = env!("CARGO_BIN_EXE_mountnet");
+        let out = Command::new("sh").arg("-c").arg(format!("ulimit -v 1000000; exec '{bin}' estimate '{}'", p.display())).output().unwrap();
+        assert_clean_error(&out, &[f]);
+    }
+}

@@ -355,13 +355,69 @@ fn read_records<R: Read>(path: &Path, limit: usize, src: &mut R, st: &mut ReadSt
     })
 }
 
+/// Check that every length prefix inside a Header, Schema, Channel or
+/// Metadata record fits in the record, before the mcap crate parses it: the
+/// crate reserves a string's declared length up front, so a few corrupt
+/// bytes could otherwise ask for gigabytes (found by fuzzing).
+fn record_lengths_fit(op: u8, body: &[u8]) -> bool {
+    struct Cur<'a>(&'a [u8]);
+    impl Cur<'_> {
+        fn skip(&mut self, n: usize) -> Option<()> {
+            self.0 = self.0.get(n..)?;
+            Some(())
+        }
+        fn u32(&mut self) -> Option<usize> {
+            let v = u32::from_le_bytes(self.0.get(..4)?.try_into().ok()?) as usize;
+            self.skip(4)?;
+            Some(v)
+        }
+        fn string(&mut self) -> Option<()> {
+            let n = self.u32()?;
+            self.skip(n)
+        }
+        fn map(&mut self) -> Option<()> {
+            let n = self.u32()?;
+            let mut inner = Cur(self.0.get(..n)?);
+            while !inner.0.is_empty() {
+                inner.string()?;
+                inner.string()?;
+            }
+            self.skip(n)
+        }
+    }
+    let mut c = Cur(body);
+    let ok = match op {
+        // Header: profile, library.
+        0x01 => c.string().and_then(|_| c.string()),
+        // Schema: id u16, name, encoding, data (u32 length).
+        0x03 => c.skip(2).and_then(|_| c.string()).and_then(|_| c.string()).and_then(|_| c.string()),
+        // Channel: id u16, schema id u16, topic, message encoding, metadata map.
+        0x04 => c.skip(4).and_then(|_| c.string()).and_then(|_| c.string()).and_then(|_| c.map()),
+        // Metadata: name, map.
+        0x0C => c.string().and_then(|_| c.map()),
+        _ => Some(()),
+    };
+    ok.is_some()
+}
+
+/// [`mcap::parse_record`] behind [`record_lengths_fit`].
+fn parse_record_checked(opcode: u8, body: &[u8]) -> Result<Record<'_>, McapError> {
+    if !record_lengths_fit(opcode, body) {
+        return Err(McapError::Io(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("record 0x{opcode:02x} has a length field larger than the record (corrupt file)"),
+        )));
+    }
+    mcap::parse_record(opcode, body)
+}
+
 /// One record of a drive file: channels, `/imu/raw` messages and the drive metadata are used.
 fn drive_record(path: &Path, st: &mut ReadState, opcode: u8, data: &[u8]) -> Result<(), Stop> {
     // Parse only the records we use; the rest (indexes, attachments…) are skipped.
     if !matches!(opcode, op::CHANNEL | op::MESSAGE | op::METADATA) {
         return Ok(());
     }
-    match mcap::parse_record(opcode, data)? {
+    match parse_record_checked(opcode, data)? {
         Record::Channel(ch) => {
             if ch.topic == IMU_RAW_TOPIC && !st.imu_channels.contains(&ch.id) {
                 if ch.message_encoding != "json" {
@@ -646,7 +702,7 @@ impl<W: Write + Seek> Recovering<W> {
         }
         // A record the crate cannot parse was already counted as damage by the caller's
         // CRC check; here an unparsable record is simply skipped.
-        let Ok(record) = mcap::parse_record(opcode, body) else { return Ok(false) };
+        let Ok(record) = parse_record_checked(opcode, body) else { return Ok(false) };
         match record {
             Record::Header(h) => {
                 self.writer(&h.profile)?;
