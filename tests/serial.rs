@@ -164,7 +164,14 @@ impl Ptys {
             .stderr(Stdio::null())
             .spawn()
             .expect("socat not found: apt-get install socat");
-        *kids.socat.lock().unwrap() = Some(child);
+        let mut slot = kids.socat.lock().unwrap_or_else(|e| e.into_inner());
+        *slot = Some(child);
+        if kids.stop.load(Ordering::SeqCst) {
+            // The test failed meanwhile and its guard already ran: leave nothing behind.
+            terminate(slot.as_mut().unwrap(), Duration::from_secs(1));
+            panic!("test stopped");
+        }
+        drop(slot);
         let t = Instant::now();
         while !(self.dev.exists() && self.feed.exists()) {
             assert!(t.elapsed() < Duration::from_secs(5), "socat made no links {} and {} within 5 s", self.dev.display(), self.feed.display());

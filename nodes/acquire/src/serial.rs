@@ -11,8 +11,8 @@
 //! - **Samples**: bytes go through the [`FrameParser`] (resynchronisation,
 //!   checksums), the [`Quarantine`] (a frame with discarded bytes right before
 //!   or after it is dropped: see there) and the [`SamplePairer`]
-//!   (accelerometer + gyroscope frame of one output cycle → one [`ImuSample`]). Each read is stamped with the host's
-//!   `CLOCK_MONOTONIC` when it returns (so `t_ns` is comparable across node
+//!   (accelerometer + gyroscope frame of one output cycle → one [`ImuSample`]).
+//!   Each read is stamped with the host's `CLOCK_MONOTONIC` when it returns (so `t_ns` is comparable across node
 //!   restarts, unlike a clock that starts with the process), and the
 //!   [`JitterFilter`] smooths those arrival times on the device's sample
 //!   clock. Outputs are strictly increasing.
@@ -251,6 +251,8 @@ struct Source<'a> {
     published: u64,
     disconnects: u64,
     connections: u64,
+    /// Probes in a row that found no frames (their lines are logged at the first and every 12th).
+    probe_failures: u64,
     last_report: Instant,
     last_data: Instant,
     connected: bool,
@@ -321,6 +323,7 @@ impl<'a> Source<'a> {
                     Err(e) => return Err(End::Lost(e.to_string())),
                 }
                 if p.stats().frames_ok >= PROBE_FRAMES {
+                    self.probe_failures = 0;
                     eprintln!(
                         "acquire: {}: {baud} baud ({} valid frames in {:.2} s)",
                         self.port_name,
@@ -331,16 +334,19 @@ impl<'a> Source<'a> {
                 }
             }
             let s = p.stats();
-            eprintln!(
+            if self.probe_failures % 12 == 0 {
+                eprintln!(
                 "acquire: {}: no WitMotion frames at {baud} baud ({} bytes, {} valid frames, {} bad checksums in {:.1} s)",
                 self.port_name,
                 s.bytes,
                 s.frames_ok,
                 s.bad_checksum,
                 PROBE_TIME.as_secs_f64()
-            );
+                );
+            }
         }
-        Err(End::Lost(format!("no WitMotion frames at any of {PROBE_BAUDS:?} baud")))
+        self.probe_failures += 1;
+        Err(End::Lost(format!("no WitMotion frames at any of {PROBE_BAUDS:?} baud (probe {} in a row)", self.probe_failures)))
     }
 
     /// One connection: probe if needed, then read until the device goes away
@@ -411,18 +417,11 @@ impl<'a> Source<'a> {
                 Ok(mut port) => {
                     self.connections += 1;
                     self.connected = true;
+                    let how = if self.config_baud == 0 { "probing 115200, 9600 baud".to_string() } else { format!("{} baud", self.config_baud) };
+                    let verb = if self.connections > 1 { "reconnected" } else { "opened" };
                     match lost_at.take() {
-                        Some(t) => eprintln!(
-                            "acquire: {}: reconnected after {:.1} s ({attempts} attempt(s)); {}",
-                            self.port_name,
-                            t.elapsed().as_secs_f64(),
-                            if self.config_baud == 0 { "probing 115200, 9600 baud".to_string() } else { format!("{} baud", self.config_baud) }
-                        ),
-                        None => eprintln!(
-                            "acquire: {}: opened; {}",
-                            self.port_name,
-                            if self.config_baud == 0 { "probing 115200, 9600 baud".to_string() } else { format!("{} baud", self.config_baud) }
-                        ),
+                        Some(t) => eprintln!("acquire: {}: {verb} after {:.1} s ({attempts} attempt(s)); {how}", self.port_name, t.elapsed().as_secs_f64()),
+                        None => eprintln!("acquire: {}: {verb}; {how}", self.port_name),
                     }
                     attempts = 0;
                     last_open_error.clear();
@@ -437,7 +436,7 @@ impl<'a> Source<'a> {
                                 backoff = Backoff::default();
                                 self.disconnects += 1;
                                 eprintln!("acquire: {}: device lost: {e}; port closed, reconnecting (disconnect {})", self.port_name, self.disconnects);
-                            } else {
+                            } else if self.probe_failures <= 1 || self.probe_failures % 12 == 0 {
                                 eprintln!("acquire: {}: {e}; port closed, retrying", self.port_name);
                             }
                             lost_at = Some(Instant::now());
@@ -500,6 +499,7 @@ pub fn run(port: &Path, baud: u32, wait_subscribers: usize) -> Result<()> {
         published: 0,
         disconnects: 0,
         connections: 0,
+        probe_failures: 0,
         last_report: Instant::now(),
         last_data: Instant::now(),
         connected: false,
