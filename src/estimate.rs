@@ -51,6 +51,7 @@ pub fn load_drive(path: &Path, csv: &CsvArgs) -> anyhow::Result<Drive> {
 pub fn describe_drops(s: &PreprocessStats) -> String {
     let mut parts = vec![
         format!("{} non-finite", s.dropped_nonfinite),
+        format!("{} implausible (> 8 g or > 20 rad/s)", s.dropped_outlier),
         format!("{} repeated or backwards timestamps", s.dropped_time),
     ];
     if s.seq_missing > 0 {
@@ -88,7 +89,7 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
     let cfg = PipelineConfig { estimator: a.estimator, ..PipelineConfig::default() };
     let mut pipeline = Pipeline::new(&cfg).map_err(anyhow::Error::msg)?;
     let est = pipeline.run(&drive.samples);
-    let t0 = drive.samples.iter().map(|s| s.t_ns).min().unwrap_or(0);
+    let t0 = drive.samples.first().map(|s| s.t_ns).unwrap_or(0);
     let truth = drive.meta.base_mount_deg().map(|b| wrap_deg(b + a.rotate_deg.unwrap_or(0.0)));
     let steps = to_trace(&est, t0, |_| truth.unwrap_or(f64::NAN));
     let stats = *pipeline.stats();

@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
-use mountnet_core::message::{EstimateLine, Health, YawEstimate};
-use mountnet_runtime::bus::{cleanup_dead_nodes, open_node, BusSubscriber, HEALTH, YAW_ESTIMATE};
+use mountnet_core::message::{EstimateLine, Health, ImuSample, YawEstimate};
+use mountnet_runtime::bus::{cleanup_dead_nodes, open_node, BusSubscriber, HEALTH, IMU_RAW, YAW_ESTIMATE};
 use mountnet_runtime::config::PipelineFile;
 
 /// Run the edge pipeline as separate processes (default: replay a bundled drive).
@@ -20,7 +20,7 @@ pub struct RunArgs {
     /// Pipeline config: source, parameters, recording.
     #[arg(long, default_value = "config/pipeline.toml")]
     pub config: PathBuf,
-    /// Print each estimate as one JSON line (the `estimate --json` format; `t_s` is the pipeline clock).
+    /// Print each estimate as one JSON line (the `estimate --json` format; `t_s` counts from the first raw sample).
     #[arg(long)]
     pub json: bool,
     /// Override the replay speed (0 = as fast as possible).
@@ -88,8 +88,8 @@ pub(crate) fn terminate(child: &mut Child) {
     let _ = child.wait();
 }
 
-fn print_estimate(e: &YawEstimate, json: bool, missing: u64, out: &mut impl Write) -> Result<()> {
-    let line = EstimateLine::new(e, 0);
+fn print_estimate(e: &YawEstimate, json: bool, t0: u64, missing: u64, out: &mut impl Write) -> Result<()> {
+    let line = EstimateLine::new(e, t0);
     if json {
         serde_json::to_writer(&mut *out, &line)?;
         writeln!(out)?;
@@ -126,6 +126,10 @@ pub fn run(a: RunArgs) -> Result<()> {
     }
     let node = open_node("launcher")?;
     let estimates = BusSubscriber::<YawEstimate>::new(&node, YAW_ESTIMATE)?;
+    // The first raw sample's time is the zero of `t_s` (as in `estimate --json`).
+    // This subscriber is dropped after one sample, so it never holds the source back.
+    let mut first_raw = Some(BusSubscriber::<ImuSample>::new(&node, IMU_RAW)?);
+    let mut t0: Option<u64> = None;
     let health = BusSubscriber::<Health>::new(&node, HEALTH)?;
     let (log_tx, log_rx) = mpsc::channel::<(&'static str, String)>();
     let mut procs: Vec<Proc> = nodes.iter().map(|&name| Proc { name, child: None, restarts: 0, next_start: Some(Instant::now()), finished: false }).collect();
@@ -168,9 +172,18 @@ pub fn run(a: RunArgs) -> Result<()> {
             }
             eprintln!("[{name}] {line}");
         }
+        if let Some(sub) = &first_raw {
+            sub.drain(|s| {
+                t0.get_or_insert(s.t_ns);
+                Ok(())
+            })?;
+            if t0.is_some() {
+                first_raw = None;
+            }
+        }
         estimates.wait_and_drain(Duration::from_millis(50), |e| {
             last_estimate = Instant::now();
-            print_estimate(e, a.json, missing, &mut out)
+            print_estimate(e, a.json, t0.unwrap_or(0), missing, &mut out)
         })?;
         health.drain(|h| {
             missing = missing.max(h.missing);

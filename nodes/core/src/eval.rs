@@ -83,7 +83,7 @@ pub fn run_drive(
     cfg: &PipelineConfig,
 ) -> Result<Run, String> {
     let mut samples = drive.samples.clone();
-    let t0 = samples.iter().map(|s| s.t_ns).min().unwrap_or(0);
+    let t0 = samples.first().map(|s| s.t_ns).unwrap_or(0);
     let t_change = change.map(|(t, _)| t0 + (t * 1e9) as u64);
     let ok = match (change, t_change) {
         (Some((_, second)), Some(tc)) => rotate_samples_with_change(&mut samples, rotation_deg, second, tc),

@@ -777,14 +777,16 @@ fn close_open_chunk(rec: &mut [u8]) -> bool {
 }
 
 /// The longest record `rec` (a top-level record from its opcode byte) may contain: its own
-/// length, or for a chunk its uncompressed size (capped at 1 GiB; for a chunk its writer
-/// never finished, whose size is unknown, 64 times its compressed bytes, at least 16 MiB).
+/// length, or for a chunk its uncompressed size, but never more than 64 times its
+/// compressed bytes (at least 16 MiB): the reader reserves a record's declared length
+/// before decoding it, so a damaged length must not ask for gigabytes. A chunk that
+/// really compresses better than 64:1 with records over 16 MiB is reported as damaged.
 fn record_limit(rec: &[u8]) -> usize {
-    let mut limit = rec.len() as u64;
+    let own = rec.len() as u64;
+    let mut limit = own;
     if rec.first() == Some(&op::CHUNK) && rec.len() >= 9 + 24 {
         let uncompressed = u64::from_le_bytes(rec[9 + 16..9 + 24].try_into().unwrap());
-        let bound = if uncompressed == u64::MAX { limit.saturating_mul(64).max(16 << 20) } else { uncompressed.min(1 << 30) };
-        limit = limit.max(bound);
+        limit = own.max(uncompressed.min(own.saturating_mul(64).max(16 << 20)));
     }
     usize::try_from(limit).unwrap_or(usize::MAX)
 }
@@ -1274,6 +1276,34 @@ mod tests {
         std::fs::write(&p, b"not mcap").unwrap();
         let e = recover_mcap(&p, &out).unwrap_err().to_string();
         assert!(e.starts_with(&p.display().to_string()) && e.contains("not an MCAP file"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+
+    #[test]
+    fn recover_survives_flipped_bytes_anywhere() {
+        let dir = tmp_dir("rec-flip");
+        let p = dir.join("f.mcap");
+        chunked_file(&p, 400, 50, 300, Some(Compression::Zstd), false);
+        let bytes = std::fs::read(&p).unwrap();
+        let q = dir.join("flipped.mcap");
+        let out = dir.join("out.mcap");
+        for i in (0..bytes.len()).step_by(37) {
+            let mut b = bytes.clone();
+            b[i] ^= 0xa5;
+            std::fs::write(&q, &b).unwrap();
+            match recover_mcap(&q, &out) {
+                // Whatever was recovered is a valid, finished file.
+                Ok(r) => {
+                    let o = std::fs::read(&out).unwrap();
+                    let opts = checked_reader_options(o.len()).with_validate_data_section_crc(true).with_validate_summary_section_crc(true);
+                    let mut n = 0;
+                    let read = read_mcap_records(&mut &o[..], opts, &mut n, |_, _| Ok::<(), ()>(()));
+                    assert!(read.is_ok(), "flip at {i}: the output does not read back: {read:?} ({r:?})");
+                }
+                Err(e) => assert!(e.to_string().contains("flipped.mcap"), "{e}"),
+            }
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -16,6 +16,11 @@ pub const OUTPUT_RATE_HZ: f64 = 20.0;
 /// Output period, nanoseconds.
 pub const OUTPUT_PERIOD_NS: u64 = 50_000_000;
 
+/// Largest plausible specific force of a unit in a car, m/s² (8 g).
+pub const MAX_ACC_M_S2: f32 = 8.0 * 9.80665;
+/// Largest plausible angular rate of a unit in a car, rad/s.
+pub const MAX_GYRO_RAD_S: f32 = 20.0;
+
 /// Parameters of the preprocessing stage.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -43,6 +48,9 @@ pub struct PreprocessStats {
     pub accepted: u64,
     /// Dropped: a NaN or infinite value.
     pub dropped_nonfinite: u64,
+    /// Dropped: physically implausible for a unit in a car (|acc| > 8 g or
+    /// |gyro| > 20 rad/s), e.g. a corrupt frame that passed its checksum.
+    pub dropped_outlier: u64,
     /// Dropped: the timestamp repeated or went backwards.
     pub dropped_time: u64,
     /// Gaps longer than `max_gap_s` (each starts a new segment).
@@ -131,6 +139,12 @@ impl Preprocessor {
         self.last_src_seq = Some(s.seq);
         if !s.acc.iter().chain(s.gyro.iter()).all(|v| v.is_finite()) {
             self.stats.dropped_nonfinite += 1;
+            return;
+        }
+        let a2: f32 = s.acc.iter().map(|v| v * v).sum();
+        let g2: f32 = s.gyro.iter().map(|v| v * v).sum();
+        if a2 > MAX_ACC_M_S2 * MAX_ACC_M_S2 || g2 > MAX_GYRO_RAD_S * MAX_GYRO_RAD_S {
+            self.stats.dropped_outlier += 1;
             return;
         }
         let x = [
@@ -277,6 +291,8 @@ mod tests {
         let mut s = sine_drive(100.0, 10.0, 0.5);
         s[100].acc[1] = f32::NAN;
         s[200].gyro[2] = f32::INFINITY;
+        s[250].acc[0] = 13.0 * 9.81; // a corrupt frame that passed its checksum
+        s[260].gyro[1] = -30.0;
         s[300].t_ns = s[299].t_ns; // repeated
         s[400].t_ns = s[390].t_ns; // backwards
         s.drain(500..560); // a 0.6 s gap
@@ -287,6 +303,7 @@ mod tests {
         }
         let st = *p.stats();
         assert_eq!(st.dropped_nonfinite, 2);
+        assert_eq!(st.dropped_outlier, 2);
         assert_eq!(st.dropped_time, 2);
         assert_eq!(st.gaps, 1);
         assert_eq!(st.seq_missing, 60);
