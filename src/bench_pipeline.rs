@@ -123,7 +123,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let (log_tx, log_rx) = mpsc::channel();
     let mut children = Vec::new();
     for name in ["smooth", "infer", "preprocess"] {
-        let c = crate::run::spawn(&bin_dir, name, &resolved, &log_tx)?;
+        let c = crate::run::spawn(&bin_dir, name, &resolved, &[], &log_tx)?;
         let t = Instant::now();
         loop {
             match log_rx.recv_timeout(Duration::from_secs(10)) {

@@ -50,11 +50,18 @@ struct Proc {
     finished: bool,
 }
 
-pub(crate) fn spawn(bin_dir: &Path, name: &'static str, config: &Path, log: &mpsc::Sender<(&'static str, String)>) -> Result<Child> {
+pub(crate) fn spawn(bin_dir: &Path, name: &'static str, config: &Path, extra: &[String], log: &mpsc::Sender<(&'static str, String)>) -> Result<Child> {
+    spawn_with_source(bin_dir, name, config, config, extra, log)
+}
+
+/// Like [`spawn`]; `source` is the user's config file (the recorder stores its text).
+pub(crate) fn spawn_with_source(bin_dir: &Path, name: &'static str, config: &Path, source: &Path, extra: &[String], log: &mpsc::Sender<(&'static str, String)>) -> Result<Child> {
     let bin = bin_dir.join(format!("mountnet-{name}"));
     let mut child = Command::new(&bin)
         .arg("--config")
         .arg(config)
+        .args(extra)
+        .env("MOUNTNET_CONFIG_SOURCE", source)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -138,6 +145,8 @@ pub fn run(a: RunArgs) -> Result<()> {
     let mut missing = 0u64;
     let mut source_done: Option<Instant> = None;
     let mut last_estimate = Instant::now();
+    let mut last_estimate_t: Option<u64> = None;
+    let is_replay = matches!(file.source, mountnet_runtime::config::SourceConfig::Replay { .. });
     let mut ready = std::collections::HashSet::new();
     let result = loop {
         if node.wait(Duration::ZERO).is_err() {
@@ -150,7 +159,12 @@ pub fn run(a: RunArgs) -> Result<()> {
             let prev_ready = i == 0 || ready.contains(procs[i - 1].name) || procs[i - 1].finished;
             let p = &mut procs[i];
             if p.child.is_none() && !p.finished && prev_ready && p.next_start.is_some_and(|t| Instant::now() >= t) {
-                match spawn(&bin_dir, p.name, &resolved, &log_tx) {
+                // A restarted replay source resumes at the last estimate instead of starting over.
+                let extra = match (p.name, p.restarts, last_estimate_t) {
+                    ("acquire", r, Some(t)) if r > 0 && is_replay => vec!["--resume-at-ns".to_string(), t.to_string()],
+                    _ => vec![],
+                };
+                match spawn_with_source(&bin_dir, p.name, &resolved, &a.config, &extra, &log_tx) {
                     Ok(c) => {
                         eprintln!("[run] started {} (pid {})", p.name, c.id());
                         p.child = Some(c);
@@ -183,6 +197,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         }
         estimates.wait_and_drain(Duration::from_millis(50), |e| {
             last_estimate = Instant::now();
+            last_estimate_t = Some(e.t_ns);
             print_estimate(e, a.json, t0.unwrap_or(0), missing, &mut out)
         })?;
         health.drain(|h| {

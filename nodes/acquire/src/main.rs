@@ -29,6 +29,10 @@ struct Args {
     /// until they come and only then opens the port. 0 = do not wait.
     #[arg(long, default_value_t = 1)]
     wait_subscribers: usize,
+    /// Replay only: start at the first sample at or after this time, ns (the
+    /// launcher passes it when it restarts a crashed source).
+    #[arg(long)]
+    resume_at_ns: Option<u64>,
 }
 
 fn main() {
@@ -36,7 +40,7 @@ fn main() {
         let args = Args::parse();
         let cfg = PipelineFile::load(&args.config)?;
         match cfg.source {
-            SourceConfig::Replay { file, speed } => replay::run(&file, speed, args.wait_subscribers),
+            SourceConfig::Replay { file, speed } => replay::run(&file, speed, args.wait_subscribers, args.resume_at_ns),
             SourceConfig::Serial { port, baud } => serial::run(&port, baud, args.wait_subscribers),
         }
     })

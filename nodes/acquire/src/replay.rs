@@ -13,15 +13,21 @@ use mountnet_core::message::{ImuSample, IMU_FLAG_REPLAY};
 use mountnet_runtime::bus::{open_node, BusPublisher, IMU_RAW};
 
 /// Replay `file` on `mountnet/imu/raw` after `wait_subscribers` subscribers connected.
-pub fn run(file: &Path, speed: f64, wait_subscribers: usize) -> Result<()> {
+/// With `resume_at_ns`, samples before that time are skipped (a restart after a crash
+/// continues where the pipeline was, instead of replaying the drive again).
+pub fn run(file: &Path, speed: f64, wait_subscribers: usize, resume_at_ns: Option<u64>) -> Result<()> {
     let drive = read_drive(file, &CsvOptions::default())?;
+    let skip = resume_at_ns.map(|t| drive.samples.iter().position(|s| s.t_ns >= t).unwrap_or(drive.samples.len())).unwrap_or(0);
     let node = open_node("acquire")?;
     let publ = BusPublisher::<ImuSample>::new(&node, IMU_RAW)?;
     publ.wait_for_subscribers(&node, wait_subscribers, Duration::from_secs(20))?;
     eprintln!("acquire: replaying {} ({} samples, {:.1} s) at {}", file.display(), drive.samples.len(), drive.duration_s(), if speed == 0.0 { "full speed".to_string() } else { format!("{speed}× real time") });
+    if skip > 0 {
+        eprintln!("acquire: resuming at sample {skip} (t = {:.2} s)", drive.samples[skip.min(drive.samples.len() - 1)].t_ns as f64 * 1e-9);
+    }
     let start = Instant::now();
-    let t0 = drive.samples.first().map(|s| s.t_ns).unwrap_or(0);
-    for (i, s) in drive.samples.iter().enumerate() {
+    let t0 = drive.samples.get(skip).map(|s| s.t_ns).unwrap_or(0);
+    for (i, s) in drive.samples.iter().enumerate().skip(skip) {
         if speed > 0.0 {
             let due = Duration::from_secs_f64(s.t_ns.saturating_sub(t0) as f64 * 1e-9 / speed);
             let now = start.elapsed();

@@ -314,7 +314,7 @@ fn read_mcap<R: Read>(path: &Path, len: u64, src: &mut R) -> Result<McapDrive, I
         Some(Stop::Mcap(e)) if is_cut(&e) => {
             return Err(InputError::file(path, format!("MCAP file is cut short before any {IMU_RAW_TOPIC} message ({e})")));
         }
-        Some(Stop::Mcap(e)) => return Err(InputError::file(path, format!("corrupt MCAP file: {e}"))),
+        Some(Stop::Mcap(e)) => return Err(InputError::file(path, format!("corrupt MCAP file: {e} (if a recording was cut short, `mountnet recover` repairs it)"))),
     }
     if st.imu_channels.is_empty() {
         let mut topics: Vec<&str> = st.channels.values().map(|s| s.as_str()).collect();

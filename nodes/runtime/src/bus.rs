@@ -91,7 +91,7 @@ fn pubsub<T: ZeroCopySend + Copy + std::fmt::Debug + 'static>(
         .publish_subscribe::<T>()
         .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
         .enable_safe_overflow(false)
-        .max_publishers(4)
+        .max_publishers(8)
         .max_subscribers(8)
         .max_nodes(16)
         .open_or_create()
