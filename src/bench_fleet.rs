@@ -334,6 +334,7 @@ pub fn run(a: BenchFleetArgs) -> Result<()> {
     let names: Vec<String> = files.iter().map(|f| f.file_stem().unwrap_or_default().to_string_lossy().into_owned()).collect();
 
     let snap0 = proc_snap();
+    let load_before = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     // The router.
     let port = free_port()?;
     let endpoint = format!("tcp/127.0.0.1:{port}");
@@ -604,6 +605,14 @@ pub fn run(a: BenchFleetArgs) -> Result<()> {
         if a.sync { "lock step" } else { "random phases" },
         drives_used.join(", ")
     );
+    let load_after = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let load1 = |s: &str| s.split_whitespace().next().unwrap_or("?").to_string();
+    println!(
+        "machine: {} cores, load average (1 min) {} before, {} after (other processes compete for the same cores)",
+        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+        load1(&load_before),
+        load1(&load_after)
+    );
     println!(
         "setup: {setup_s:.2} s (estimates precomputed, {} + {n} client sessions opened); vehicle session open p50 {:.1} ms, max {:.1} ms",
         a.subscribers,
@@ -694,6 +703,7 @@ pub fn run(a: BenchFleetArgs) -> Result<()> {
             "session_open_ms": { "p50": ms(percentile(&open_sorted, 0.5)), "max": ms(percentile(&open_sorted, 1.0)) },
             "threads": snap_run.threads, "fds": snap_run.fds, "rss_mb": snap_run.rss_kb as f64 / 1024.0,
             "publish_s": (pub_end - start).as_secs_f64(),
+            "loadavg_before": load1(&load_before), "loadavg_after": load1(&load_after),
         });
         println!("{summary}");
     }

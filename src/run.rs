@@ -31,7 +31,16 @@ pub struct RunArgs {
 /// The nodes this config runs, in start order (subscribers before their
 /// publishers; the source last, since a subscriber misses what was sent before it connected).
 pub(crate) fn nodes_of(file: &PipelineFile) -> Vec<&'static str> {
-    let mut v = vec!["smooth", "infer", "preprocess"];
+    let stage = match &file.source {
+        mountnet_runtime::config::SourceConfig::Replay { stage, .. } => stage.as_str(),
+        _ => "imu/raw",
+    };
+    // The replayer takes the place of the nodes upstream of its stage.
+    let mut v = match stage {
+        "yaw/raw" => vec!["smooth"],
+        "imu/level" => vec!["smooth", "infer"],
+        _ => vec!["smooth", "infer", "preprocess"],
+    };
     if file.record.any() {
         v.push("record");
     }

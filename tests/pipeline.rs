@@ -215,3 +215,39 @@ fn config_errors_name_the_file_and_key() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("none.toml: cannot read"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Replay from a recorded stage: record every edge of a run, then swap the
+/// nodes upstream of `/imu/level` (and of `/yaw/raw`) for the replayer. The
+/// downstream stages must give exactly the original estimates.
+#[test]
+fn replay_from_a_recorded_stage_gives_the_same_estimates() {
+    let _lock = pipeline_lock();
+    let dir = tmpdir("stage");
+    let drive = root().join("recordings/kitti_2011_10_03_drive_0047.mcap");
+    let rec = dir.join("run.mcap");
+    let cfg = dir.join("record.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[source]\nkind = \"replay\"\nfile = \"{}\"\nspeed = 0\n[record]\nfile = \"{}\"\nimu_raw = true\nimu_level = true\nyaw_raw = true\nyaw_estimate = true\n",
+            drive.display(),
+            rec.display()
+        ),
+    )
+    .unwrap();
+    let out = Command::new(mountnet_bin()).args(["run", "--json", "--config"]).arg(&cfg).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let original = out.stdout;
+    assert!(!original.is_empty());
+    for stage in ["imu/level", "yaw/raw"] {
+        let c = dir.join("stage.toml");
+        std::fs::write(&c, format!("[source]\nkind = \"replay\"\nfile = \"{}\"\nspeed = 0\nstage = \"{stage}\"\n", rec.display())).unwrap();
+        let out = Command::new(mountnet_bin()).args(["run", "--json", "--config"]).arg(&c).output().unwrap();
+        let log = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{stage}: {log}");
+        assert!(!log.contains("[preprocess]"), "{stage}: preprocess should not run:\n{log}");
+        // t_s counts from the first replayed message here, which is the drive's first 20 Hz tick (t = 0).
+        assert!(out.stdout == original, "{stage}: estimates differ from the original run\n{log}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

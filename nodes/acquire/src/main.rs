@@ -40,7 +40,7 @@ fn main() {
         let args = Args::parse();
         let cfg = PipelineFile::load(&args.config)?;
         match cfg.source {
-            SourceConfig::Replay { file, speed } => replay::run(&file, speed, args.wait_subscribers, args.resume_at_ns),
+            SourceConfig::Replay { file, speed, stage } => replay::run(&file, speed, &stage, args.wait_subscribers, args.resume_at_ns),
             SourceConfig::Serial { port, baud } => serial::run(&port, baud, args.wait_subscribers),
         }
     })

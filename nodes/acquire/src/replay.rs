@@ -8,14 +8,20 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use mountnet_core::csv_reader::CsvOptions;
-use mountnet_core::mcap_io::read_drive;
+use mountnet_core::mcap_io::{read_drive, read_topic, IMU_LEVEL_TOPIC, YAW_RAW_TOPIC};
+use mountnet_core::message::{LevelSample, RawYaw};
 use mountnet_core::message::{ImuSample, IMU_FLAG_REPLAY};
-use mountnet_runtime::bus::{open_node, BusPublisher, IMU_RAW};
+use mountnet_runtime::bus::{open_node, BusPublisher, IMU_LEVEL, IMU_RAW, YAW_RAW};
 
 /// Replay `file` on `mountnet/imu/raw` after `wait_subscribers` subscribers connected.
 /// With `resume_at_ns`, samples before that time are skipped (a restart after a crash
 /// continues where the pipeline was, instead of replaying the drive again).
-pub fn run(file: &Path, speed: f64, wait_subscribers: usize, resume_at_ns: Option<u64>) -> Result<()> {
+pub fn run(file: &Path, speed: f64, stage: &str, wait_subscribers: usize, resume_at_ns: Option<u64>) -> Result<()> {
+    match stage {
+        "imu/level" => return replay_stage::<LevelSample>(file, IMU_LEVEL_TOPIC, IMU_LEVEL, speed, wait_subscribers),
+        "yaw/raw" => return replay_stage::<RawYaw>(file, YAW_RAW_TOPIC, YAW_RAW, speed, wait_subscribers),
+        _ => {}
+    }
     let drive = read_drive(file, &CsvOptions::default())?;
     let skip = resume_at_ns.map(|t| drive.samples.iter().position(|s| s.t_ns >= t).unwrap_or(drive.samples.len())).unwrap_or(0);
     let node = open_node("acquire")?;
@@ -45,5 +51,35 @@ pub fn run(file: &Path, speed: f64, wait_subscribers: usize, resume_at_ns: Optio
         publ.send(&m)?;
     }
     eprintln!("acquire: replay finished: {} samples in {:.2} s", drive.samples.len(), start.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// Replay a recorded stage's messages (from a `mountnet-record` file) on its
+/// bus topic, in place of the nodes upstream of it, paced by their own clock.
+fn replay_stage<T>(file: &Path, mcap_topic: &str, bus_topic: &str, speed: f64, wait_subscribers: usize) -> Result<()>
+where
+    T: serde::de::DeserializeOwned + mountnet_runtime::bus::ZeroCopySend + Copy + std::fmt::Debug + mountnet_runtime::node::Stamped + 'static,
+{
+    let msgs: Vec<T> = read_topic(file, mcap_topic)?;
+    let node = open_node("acquire")?;
+    let publ = BusPublisher::<T>::new(&node, bus_topic)?;
+    publ.wait_for_subscribers(&node, wait_subscribers, Duration::from_secs(20))?;
+    eprintln!("acquire: replaying {} messages of {mcap_topic} from {} on {bus_topic}", msgs.len(), file.display());
+    let start = Instant::now();
+    let t0 = msgs.first().map(|m| m.t_ns()).unwrap_or(0);
+    for (i, m) in msgs.iter().enumerate() {
+        if speed > 0.0 {
+            let due = Duration::from_secs_f64(m.t_ns().saturating_sub(t0) as f64 * 1e-9 / speed);
+            let now = start.elapsed();
+            if due > now && node.wait(due - now).is_err() {
+                eprintln!("acquire: interrupted after {i} messages");
+                return Ok(());
+            }
+        } else if i % 1024 == 0 && node.wait(Duration::ZERO).is_err() {
+            return Ok(());
+        }
+        publ.send(m)?;
+    }
+    eprintln!("acquire: replay finished: {} messages in {:.2} s", msgs.len(), start.elapsed().as_secs_f64());
     Ok(())
 }

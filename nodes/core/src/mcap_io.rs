@@ -1308,3 +1308,42 @@ mod tests {
     }
 
 }
+
+/// Every message on `topic` of a recording, decoded from JSON into `T`, in file
+/// order (e.g. `/imu/level` into [`crate::message::LevelSample`], to replay a
+/// pipeline from that stage). Errors name the file and the message.
+pub fn read_topic<T: serde::de::DeserializeOwned>(path: &Path, topic: &str) -> Result<Vec<T>, InputError> {
+    let file = File::open(path).map_err(|e| InputError::file(path, format!("cannot open: {e}")))?;
+    let len = file.metadata().map(|m| m.len() as usize).unwrap_or(usize::MAX);
+    let mut src = BufReader::new(file);
+    let mut channels: HashMap<u16, bool> = HashMap::new();
+    let mut out = Vec::new();
+    let mut records = 0u64;
+    let result = read_mcap_records(&mut src, checked_reader_options(len.max(1 << 20)), &mut records, |opcode, data| -> Result<(), InputError> {
+        if !matches!(opcode, op::CHANNEL | op::MESSAGE) {
+            return Ok(());
+        }
+        match parse_record_checked(opcode, data).map_err(|e| InputError::file(path, format!("corrupt MCAP file: {e}")))? {
+            Record::Channel(ch) => {
+                channels.insert(ch.id, ch.topic == topic);
+            }
+            Record::Message { header, data } if channels.get(&header.channel_id) == Some(&true) => {
+                let m = serde_json::from_slice(&data).map_err(|e| InputError::line(path, out.len() as u64 + 1, format!("{topic} message {} is not valid: {e}", out.len() + 1)))?;
+                out.push(m);
+            }
+            _ => {}
+        }
+        Ok(())
+    });
+    match result {
+        Ok(()) => {}
+        Err(RecordStop::Handler(e)) => return Err(e),
+        Err(RecordStop::Mcap(e)) if out.is_empty() => return Err(InputError::file(path, format!("corrupt MCAP file: {e}"))),
+        Err(RecordStop::Read(e)) => return Err(InputError::file(path, format!("read error: {e}"))),
+        Err(RecordStop::Mcap(_)) => {} // cut short after some messages: use what is there
+    }
+    if !channels.values().any(|&v| v) {
+        return Err(InputError::file(path, format!("no {topic} channel in this recording")));
+    }
+    Ok(out)
+}

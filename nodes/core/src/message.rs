@@ -49,7 +49,13 @@ pub struct LevelSample {
     /// Continuous-data segment id; it increases after every gap over the limit.
     pub segment: u32,
     /// Reserved, zero.
+    #[serde(default)]
     pub reserved: u32,
+}
+
+/// Read a JSON number, or `null` (how JSON writers store NaN) as NaN.
+fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::NAN))
 }
 
 /// Flag on [`RawYaw::flags`]: `yaw_rad` holds an estimate.
@@ -69,6 +75,7 @@ pub struct RawYaw {
     /// Step sequence number.
     pub seq: u64,
     /// Yaw mounting angle, radians in (-π, π]; NaN when there is none.
+    #[serde(deserialize_with = "null_as_nan")]
     pub yaw_rad: f32,
     /// Evidence vector (cos, sin) scaled by its weight; zero when there is none.
     pub vector: [f32; 2],

@@ -17,6 +17,11 @@ pub enum SourceConfig {
         /// Speed: 1 = real time, 0 = as fast as the pipeline takes it (no drops).
         #[serde(default = "one")]
         speed: f64,
+        /// The recorded stage to replay: `imu/raw` (a drive, default), or from a
+        /// `mountnet-record` recording `imu/level` or `yaw/raw`; the nodes upstream
+        /// of that stage are not started (the replayer takes their place).
+        #[serde(default = "imu_raw")]
+        stage: String,
     },
     /// A WitMotion BWT61CL on a serial port.
     Serial {
@@ -32,6 +37,13 @@ fn one() -> f64 {
     1.0
 }
 
+fn imu_raw() -> String {
+    "imu/raw".into()
+}
+
+/// The stages a replay can start from.
+pub const REPLAY_STAGES: [&str; 3] = ["imu/raw", "imu/level", "yaw/raw"];
+
 /// `[source]` as written, before it is checked: a flat table, so that a
 /// wrongly typed value is reported at its own line and key.
 #[derive(Deserialize)]
@@ -40,6 +52,7 @@ struct RawSource {
     kind: String,
     file: Option<PathBuf>,
     speed: Option<f64>,
+    stage: Option<String>,
     port: Option<PathBuf>,
     baud: Option<u32>,
 }
@@ -57,11 +70,16 @@ impl TryFrom<RawSource> for SourceConfig {
                 if !speed.is_finite() || speed < 0.0 {
                     return Err(format!("key 'source.speed': expected a number ≥ 0 (0 = as fast as possible), got {speed}"));
                 }
-                Ok(SourceConfig::Replay { file, speed })
+                let stage = r.stage.unwrap_or_else(imu_raw);
+                if !REPLAY_STAGES.contains(&stage.as_str()) {
+                    return Err(format!("key 'source.stage': expected one of {REPLAY_STAGES:?}, got \"{stage}\""));
+                }
+                Ok(SourceConfig::Replay { file, speed, stage })
             }
             "serial" => {
                 unused("file", r.file.is_some())?;
                 unused("speed", r.speed.is_some())?;
+                unused("stage", r.stage.is_some())?;
                 let port = r.port.ok_or("key 'source.port': expected the serial device, e.g. \"/dev/ttyUSB0\"")?;
                 Ok(SourceConfig::Serial { port, baud: r.baud.unwrap_or(0) })
             }
