@@ -313,7 +313,7 @@ pub fn run(a: BenchFleetArgs) -> Result<()> {
     if a.vehicles == 0 || a.subscribers == 0 {
         bail!("--vehicles and --subscribers must be at least 1");
     }
-    if !(a.speed > 0.0 && a.speed.is_finite()) || !(a.seconds > 0.0 && a.seconds.is_finite()) {
+    if !(a.speed > 0.0 && a.speed.is_finite() && a.seconds > 0.0 && a.seconds.is_finite()) {
         bail!("--speed and --seconds must be positive");
     }
     // Drives.
@@ -483,7 +483,16 @@ pub fn run(a: BenchFleetArgs) -> Result<()> {
         for h in handles {
             let _ = h.join();
         }
-        bail!("{} of {n} vehicles failed to start; first: {}", errors.len(), errors[0]);
+        let hint = if errors.iter().any(|e| e.contains("Unable to connect")) {
+            format!(
+                " (load average {}; the router closes new links at once while `transport/unicast/accept_pending` = 100 handshakes are pending, \
+                 and a client tries once: try --zenoh-set transport/unicast/accept_pending=1000)",
+                std::fs::read_to_string("/proc/loadavg").unwrap_or_default().split_whitespace().next().unwrap_or("?")
+            )
+        } else {
+            String::new()
+        };
+        bail!("{} of {n} vehicles failed to start; first: {}{hint}", errors.len(), errors[0]);
     }
 
     // Publish.
