@@ -485,9 +485,11 @@ pub fn run(a: BenchFleetArgs) -> Result<()> {
         }
         let hint = if errors.iter().any(|e| e.contains("Unable to connect")) {
             format!(
-                " (load average {}; the router closes new links at once while `transport/unicast/accept_pending` = 100 handshakes are pending, \
-                 and a client tries once: try --zenoh-set transport/unicast/accept_pending=1000)",
-                std::fs::read_to_string("/proc/loadavg").unwrap_or_default().split_whitespace().next().unwrap_or("?")
+                " (load average {}; the router closes a new link at once while `transport/unicast/accept_pending` = 100 handshakes are pending \
+                 or `transport/unicast/max_sessions` = 1000 sessions are open ({} here), and a client tries only once: \
+                 try --zenoh-set transport/unicast/accept_pending=1000 or …/max_sessions=2000)",
+                std::fs::read_to_string("/proc/loadavg").unwrap_or_default().split_whitespace().next().unwrap_or("?"),
+                n + a.subscribers
             )
         } else {
             String::new()
