@@ -1,7 +1,7 @@
 //! `mountnet dashboard`: a web page fed live from a Zenoh subscriber through
 //! server-sent events. The page is plain JS, embedded in the binary (no CDN).
 
-use std::io::Read;
+use std::io::{Read, Write};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -71,7 +71,8 @@ pub fn run(a: DashboardArgs) -> Result<()> {
             session
                 .declare_subscriber(sel)
                 .callback(move |s| {
-                    if let Some(v) = vehicle_of(s.key_expr().as_str()) {
+                    // Only well-formed vehicle ids reach the page.
+                    if let Some(v) = vehicle_of(s.key_expr().as_str()).filter(|v| mountnet_bridge::check_vehicle(v).is_ok()) {
                         broadcast(&c, event, v, &s.payload().to_bytes());
                     }
                 })
@@ -87,14 +88,22 @@ pub fn run(a: DashboardArgs) -> Result<()> {
             let res = match req.url() {
                 "/" | "/index.html" => req.respond(tiny_http::Response::from_string(PAGE).with_header(html)),
                 "/events" => {
+                    // Written straight to the socket and flushed per event: tiny_http's
+                    // chunked encoder would hold 8 KiB of events back.
                     let (tx, rx) = mpsc::channel();
                     clients.lock().unwrap().push(tx);
-                    let body = EventStream { rx, buf: b"retry: 1000\n\n".to_vec(), pos: 0 };
-                    let headers = vec![
-                        tiny_http::Header::from_bytes("Content-Type", "text/event-stream").unwrap(),
-                        tiny_http::Header::from_bytes("Cache-Control", "no-cache").unwrap(),
-                    ];
-                    req.respond(tiny_http::Response::new(tiny_http::StatusCode(200), headers, body, None, None))
+                    let mut body = EventStream { rx, buf: b"retry: 1000\n\n".to_vec(), pos: 0 };
+                    let mut w = req.into_writer();
+                    let head = "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-cache\r\nConnection: close\r\n\r\n";
+                    let mut chunk = [0u8; 4096];
+                    let mut res = w.write_all(head.as_bytes()).and_then(|_| w.flush());
+                    while res.is_ok() {
+                        match body.read(&mut chunk) {
+                            Ok(0) | Err(_) => break,
+                            Ok(n) => res = w.write_all(&chunk[..n]).and_then(|_| w.flush()),
+                        }
+                    }
+                    Ok(())
                 }
                 _ => req.respond(tiny_http::Response::from_string("not found").with_status_code(404)),
             };

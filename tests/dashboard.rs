@@ -438,7 +438,6 @@ fn angle_format() {
 /// A vehicle id is a Zenoh key chunk, and any publisher on the network can pick
 /// one: the page must show it as text, never as markup.
 #[test]
-#[ignore = "known bug: the page inserts the vehicle id with innerHTML (assets/dashboard/index.html, card()) and the server does not check ids (src/dashboard.rs); run with --ignored once fixed"]
 fn dashboard_shows_a_hostile_vehicle_id_as_text() {
     use zenoh::Wait;
     assert!(Path::new(CHROMIUM).exists(), "{CHROMIUM} is missing: this test needs Debian's Chromium (apt-get install chromium)");
@@ -475,7 +474,8 @@ fn dashboard_shows_a_hostile_vehicle_id_as_text() {
             z.put("mountnet/good-1/yaw", body.clone()).wait().unwrap();
         }
         seen = b.eval(r#"({ cards: document.querySelectorAll(".card").length, injected: document.querySelectorAll(".card h2 *").length, xss: window.__xss === 1, titles: [...document.querySelectorAll(".card h2")].map(h => h.textContent) })"#).unwrap();
-        if seen["cards"].as_u64() >= Some(2) {
+        // The hostile id was published before the good one in every round.
+        if seen["titles"].as_array().is_some_and(|t| t.iter().any(|t| t == "good-1")) {
             break;
         }
         std::thread::sleep(Duration::from_millis(200));
