@@ -15,6 +15,7 @@ use mountnet_core::message::{Command, Health, ImuSample, LevelSample, YawEstimat
 use mountnet_runtime::bus::{open_node, BusPublisher, BusSubscriber, CMD, HEALTH, IMU_LEVEL, IMU_RAW, YAW_ESTIMATE};
 use mountnet_runtime::config::PipelineFile;
 use zenoh::bytes::Encoding;
+use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
 /// Bridge node: iceoryx2 → Zenoh.
@@ -38,7 +39,9 @@ fn run() -> Result<()> {
     let v = b.vehicle.clone();
     let session = open_session(b.zenoh.as_deref(), &[])?;
     let json = || Encoding::APPLICATION_JSON;
-    let yaw_pub = session.declare_publisher(key(&v, "yaw")).encoding(json()).express(true).wait().map_err(|e| zerr("declare yaw publisher", e))?;
+    // The 2 Hz estimate and health block rather than drop under congestion (a
+    // fleet bench lost estimates with `drop`); the 20 Hz+ IMU streams may drop.
+    let yaw_pub = session.declare_publisher(key(&v, "yaw")).encoding(json()).express(true).congestion_control(CongestionControl::Block).wait().map_err(|e| zerr("declare yaw publisher", e))?;
     let level_pub = session.declare_publisher(key(&v, "imu/level")).encoding(json()).express(true).wait().map_err(|e| zerr("declare imu/level publisher", e))?;
     let raw_pub = session
         .declare_publisher(key(&v, "imu/raw"))
@@ -46,7 +49,7 @@ fn run() -> Result<()> {
         .express(true)
         .wait()
         .map_err(|e| zerr("declare imu/raw publisher", e))?;
-    let health_pub = session.declare_publisher(key(&v, "health")).encoding(json()).wait().map_err(|e| zerr("declare health publisher", e))?;
+    let health_pub = session.declare_publisher(key(&v, "health")).encoding(json()).congestion_control(CongestionControl::Block).wait().map_err(|e| zerr("declare health publisher", e))?;
 
     let status = Arc::new(Mutex::new(StatusJson {
         vehicle: v.clone(),
