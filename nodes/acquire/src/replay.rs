@@ -32,16 +32,9 @@ pub fn run(file: &Path, speed: f64, stage: &str, wait_subscribers: usize, resume
         eprintln!("acquire: resuming at sample {skip} (t = {:.2} s)", drive.samples[skip.min(drive.samples.len() - 1)].t_ns as f64 * 1e-9);
     }
     let start = Instant::now();
-    let t0 = drive.samples.get(skip).map(|s| s.t_ns).unwrap_or(0);
+    let pacer = Pacer::new(drive.samples.get(skip).map(|s| s.t_ns).unwrap_or(0), speed);
     for (i, s) in drive.samples.iter().enumerate().skip(skip) {
-        if speed > 0.0 {
-            let due = Duration::from_secs_f64(s.t_ns.saturating_sub(t0) as f64 * 1e-9 / speed);
-            let now = start.elapsed();
-            if due > now && node.wait(due - now).is_err() {
-                eprintln!("acquire: interrupted after {i} samples");
-                return Ok(());
-            }
-        } else if i % 1024 == 0 && node.wait(Duration::ZERO).is_err() {
+        if !pacer.wait_for(&node, i, s.t_ns) {
             eprintln!("acquire: interrupted after {i} samples");
             return Ok(());
         }
@@ -66,20 +59,39 @@ where
     publ.wait_for_subscribers(&node, wait_subscribers, Duration::from_secs(20))?;
     eprintln!("acquire: replaying {} messages of {mcap_topic} from {} on {bus_topic}", msgs.len(), file.display());
     let start = Instant::now();
-    let t0 = msgs.first().map(|m| m.t_ns()).unwrap_or(0);
+    let pacer = Pacer::new(msgs.first().map(|m| m.t_ns()).unwrap_or(0), speed);
     for (i, m) in msgs.iter().enumerate() {
-        if speed > 0.0 {
-            let due = Duration::from_secs_f64(m.t_ns().saturating_sub(t0) as f64 * 1e-9 / speed);
-            let now = start.elapsed();
-            if due > now && node.wait(due - now).is_err() {
-                eprintln!("acquire: interrupted after {i} messages");
-                return Ok(());
-            }
-        } else if i % 1024 == 0 && node.wait(Duration::ZERO).is_err() {
+        if !pacer.wait_for(&node, i, m.t_ns()) {
+            eprintln!("acquire: interrupted after {i} messages");
             return Ok(());
         }
         publ.send(m)?;
     }
     eprintln!("acquire: replay finished: {} messages in {:.2} s", msgs.len(), start.elapsed().as_secs_f64());
     Ok(())
+}
+
+/// Paces a replay by the recording's own clock: message times relative to
+/// `t0` are played at `speed` × real time, or as fast as the pipeline takes
+/// them with `speed = 0` (then only a termination check every 1024 messages).
+struct Pacer {
+    start: Instant,
+    t0: u64,
+    speed: f64,
+}
+
+impl Pacer {
+    fn new(t0: u64, speed: f64) -> Self {
+        Pacer { start: Instant::now(), t0, speed }
+    }
+
+    /// Wait until the `i`-th message, stamped `t_ns`, is due; false on termination.
+    fn wait_for(&self, node: &mountnet_runtime::bus::Node, i: usize, t_ns: u64) -> bool {
+        if self.speed > 0.0 {
+            let due = Duration::from_secs_f64(t_ns.saturating_sub(self.t0) as f64 * 1e-9 / self.speed);
+            let now = self.start.elapsed();
+            return due <= now || node.wait(due - now).is_ok();
+        }
+        i % 1024 != 0 || node.wait(Duration::ZERO).is_ok()
+    }
 }
