@@ -195,18 +195,12 @@ pub fn run(a: BenchArgs) -> Result<()> {
             let log_tail = proc_usage(c.id()).map(|u| format!("{:.1} MB", u.1 as f64 / 1024.0)).unwrap_or_default();
             println!("  {name:<12} final RSS {log_tail}");
         }
-        for (_, c) in children.iter_mut() {
-            crate::run::terminate(c);
-        }
+        stop_nodes(&mut children, &resolved);
         while let Ok((name, l)) = log_rx.try_recv() {
             if l.contains("stopping") || l.contains("missing") || l.contains("hole") {
                 println!("  [{name}] {l}");
             }
         }
-        drop(publ);
-        drop(node);
-        cleanup_dead_nodes();
-        let _ = std::fs::remove_file(&resolved);
         return Ok(());
     }
     let (mut l_lat, mut r_lat, mut e_lat) = (lat(level)?, lat(raw)?, lat(est)?);
@@ -228,13 +222,16 @@ pub fn run(a: BenchArgs) -> Result<()> {
         }
     }
     println!("  {:<12} {total:6.2} %  (the three stage nodes)", "total");
-    while let Ok(_) = log_rx.try_recv() {}
+    stop_nodes(&mut children, &resolved);
+    Ok(())
+}
+
+/// Stop the stage nodes (SIGTERM, then SIGKILL), free what a dead one left in
+/// shared memory, and remove the resolved config.
+fn stop_nodes(children: &mut [(&'static str, std::process::Child)], resolved: &Path) {
     for (_, c) in children.iter_mut() {
         crate::run::terminate(c);
     }
-    drop(publ);
-    drop(node);
     cleanup_dead_nodes();
-    let _ = std::fs::remove_file(&resolved);
-    Ok(())
+    let _ = std::fs::remove_file(resolved);
 }
