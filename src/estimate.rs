@@ -9,7 +9,7 @@ use mountnet_core::convention::{rotate_samples, wrap_deg};
 use mountnet_core::drive::Drive;
 use mountnet_core::eval::{to_trace, TraceStep};
 use mountnet_core::mcap_io::read_drive;
-use mountnet_core::pipeline::{EstimatorKind, Pipeline, PipelineConfig};
+use mountnet_core::pipeline::{Pipeline, PipelineConfig};
 use mountnet_core::preprocess::PreprocessStats;
 use mountnet_core::window::WINDOW_LEN;
 use mountnet_core::message::EstimateLine;
@@ -21,9 +21,8 @@ use crate::csv_args::CsvArgs;
 pub struct EstimateArgs {
     /// The drive: a CSV log or an MCAP recording.
     pub file: PathBuf,
-    /// Estimator: classical or mountnet.
-    #[arg(long, default_value = "classical")]
-    pub estimator: EstimatorKind,
+    #[command(flatten)]
+    pub model: crate::model_args::ModelArgs,
     /// Apply a synthetic mounting: rotate every reading by D degrees about up.
     #[arg(long, value_name = "D", allow_hyphen_values = true)]
     pub rotate_deg: Option<f64>,
@@ -86,8 +85,8 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
         anyhow::ensure!(d.is_finite(), "--rotate-deg must be a finite number");
         anyhow::ensure!(rotate_samples(&mut drive.samples, d), "{}: no finite sample to rotate", a.file.display());
     }
-    let cfg = PipelineConfig { estimator: a.estimator, ..PipelineConfig::default() };
-    let mut pipeline = Pipeline::new(&cfg).map_err(anyhow::Error::msg)?;
+    let cfg = a.model.config();
+    let mut pipeline = Pipeline::with_factory(&cfg, &|c: &PipelineConfig| a.model.make(c)).map_err(anyhow::Error::msg)?;
     let est = pipeline.run(&drive.samples);
     let t0 = drive.samples.first().map(|s| s.t_ns).unwrap_or(0);
     let truth = drive.meta.base_mount_deg().map(|b| wrap_deg(b + a.rotate_deg.unwrap_or(0.0)));

@@ -8,7 +8,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use mountnet_core::convention::angle_diff_deg;
 use mountnet_core::eval::{error_curve, fnv1a, run_drive, summarise, summarise_change, ChangeSummary, Run, Summary};
-use mountnet_core::pipeline::{EstimatorKind, PipelineConfig};
+use mountnet_core::pipeline::PipelineConfig;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
@@ -23,9 +23,14 @@ pub struct EvalArgs {
     /// Folder of drives (CSV or MCAP, searched recursively; a manifest.json gives mountings).
     #[arg(long)]
     pub data: PathBuf,
-    /// Estimator: classical or mountnet.
-    #[arg(long, default_value = "classical")]
-    pub estimator: EstimatorKind,
+    #[command(flatten)]
+    pub model: crate::model_args::ModelArgs,
+    /// Evaluate only the drives of one subset of a split file (see --split).
+    #[arg(long, requires = "split")]
+    pub subset: Option<mountnet_model::dataset::Subset>,
+    /// The split file for --subset (e.g. models/split.json).
+    #[arg(long)]
+    pub split: Option<PathBuf>,
     /// Seed of the rotations.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -58,6 +63,7 @@ struct DriveRow {
 #[derive(Serialize)]
 struct Report {
     estimator: String,
+    subset: Option<String>,
     seed: u64,
     rotations: usize,
     data: String,
@@ -70,7 +76,8 @@ struct Report {
     error_curve: Vec<mountnet_core::eval::AtTime>,
 }
 
-fn find_drives(dir: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
+/// Every .csv and .mcap file under `dir`, sorted.
+pub fn find_drives(dir: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
     let rd = std::fs::read_dir(dir).with_context(|| format!("{}: cannot read folder", dir.display()))?;
     let mut entries: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
     entries.sort();
@@ -90,8 +97,14 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let mut files = Vec::new();
     find_drives(&a.data, &mut files)?;
     anyhow::ensure!(!files.is_empty(), "{}: no .csv or .mcap drive found", a.data.display());
-    let cfg = PipelineConfig { estimator: a.estimator, ..PipelineConfig::default() };
-    mountnet_core::pipeline::make_estimator(&cfg).map_err(anyhow::Error::msg)?;
+    let cfg = a.model.config();
+    a.model.make(&cfg).map_err(anyhow::Error::msg)?;
+    // Load the model once; every run gets its own estimator around a copy of it.
+    let factory = |c: &PipelineConfig| a.model.make(c);
+    let split = match &a.split {
+        Some(p) => Some(mountnet_model::dataset::Split::load(p).map_err(anyhow::Error::msg)?),
+        None => None,
+    };
     std::fs::create_dir_all(&a.out).with_context(|| format!("{}: cannot create", a.out.display()))?;
 
     let bar = ProgressBar::new(files.len() as u64);
@@ -104,6 +117,12 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     for f in &files {
         let name = f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         bar.set_message(name.clone());
+        if let (Some(sp), Some(sub)) = (&split, a.subset) {
+            if sp.subset_of(&name) != Some(sub) {
+                bar.inc(1);
+                continue;
+            }
+        }
         let mut drive = load_drive(f, &a.csv)?;
         drive.meta.name = name.clone();
         let Some(base) = drive.meta.base_mount_deg() else {
@@ -117,7 +136,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         let mut drive_runs = Vec::new();
         for _ in 0..a.rotations {
             let rot: f64 = rng.gen_range(-90.0..=90.0);
-            drive_runs.push(run_drive(&drive, &group, base, rot, None, &cfg).map_err(anyhow::Error::msg)?);
+            drive_runs.push(run_drive(&drive, &group, base, rot, None, &cfg, &factory).map_err(anyhow::Error::msg)?);
         }
         // Mid-drive change: a second rotation at least 30° away, at half the drive.
         let first: f64 = rng.gen_range(-90.0..=90.0);
@@ -129,7 +148,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         };
         let half = drive.duration_s() / 2.0;
         if half >= 15.0 {
-            change_runs.push(run_drive(&drive, &group, base, first, Some((half, second)), &cfg).map_err(anyhow::Error::msg)?);
+            change_runs.push(run_drive(&drive, &group, base, first, Some((half, second)), &cfg, &factory).map_err(anyhow::Error::msg)?);
         }
         let errs: Vec<f64> = drive_runs.iter().flat_map(|r| r.steps.iter().filter_map(|s| s.err())).collect();
         let finals: Vec<f64> = drive_runs.iter().map(|r| r.steps.last().and_then(|s| s.err()).unwrap_or(180.0)).collect();
@@ -170,7 +189,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let change = summarise_change(&change_runs.iter().collect::<Vec<_>>());
     let curve = error_curve(&runs, 120.0);
     let report = Report {
-        estimator: format!("{:?}", a.estimator).to_lowercase(),
+        estimator: a.model.label(),
+        subset: a.subset.map(|s| format!("{s:?}").to_lowercase()),
         seed: a.seed,
         rotations: a.rotations,
         data: a.data.display().to_string(),
@@ -212,7 +232,7 @@ fn print_summary_rows(name: &str, s: &Summary) {
 }
 
 fn print_report(r: &Report) {
-    println!("estimator {} · {} drives · {} rotations each · seed {}", r.estimator, r.drives, r.rotations, r.seed);
+    println!("estimator {} · {} drives{} · {} rotations each · seed {}", r.estimator, r.drives, r.subset.as_ref().map(|s| format!(" ({s} subset)")).unwrap_or_default(), r.rotations, r.seed);
     println!("{:<10} {:>4} | {:^13} | {:^13} | {:^13} | {:^23} | {:^12} | {:^12}", "", "runs", "raw", "smoothed", "smooth t>60s", "error at 5/10/20/30 s", "stay <4° med", "stay <8° med");
     println!("{:<10} {:>4} | {:>6} {:>6} | {:>6} {:>6} | {:>6} {:>6} | {:23} | {:>12} | {:>12}", "", "", "MAE", "RMSE", "MAE", "RMSE", "MAE", "RMSE", "", "(reached)", "(reached)");
     print_summary_rows("all", &r.overall);

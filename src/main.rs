@@ -9,9 +9,11 @@ mod dashboard;
 mod estimate;
 mod eval_cmd;
 mod import;
+mod model_args;
 mod plot;
 mod recover;
 mod run;
+mod train_cmd;
 mod watch;
 mod zenoh_args;
 
@@ -31,6 +33,8 @@ enum Command {
     Estimate(estimate::EstimateArgs),
     /// Evaluate an estimator with the paper's protocol over a folder of drives.
     Eval(eval_cmd::EvalArgs),
+    /// Train MountNet (the default equivariant model or the paper's) on a folder of drives.
+    Train(train_cmd::TrainArgs),
     /// Convert a CSV drive into the project's MCAP drive format.
     Import(import::ImportArgs),
     /// Run the edge pipeline: one process per node over iceoryx2 (default: replay a bundled drive).
@@ -64,6 +68,7 @@ fn main() {
         Command::Estimate(a) => estimate::run(a),
         Command::Eval(a) => eval_cmd::run(a),
         Command::Import(a) => import::run(a),
+        Command::Train(a) => train_cmd::run(a),
         Command::Run(a) => run::run(a),
         Command::Recover(a) => recover::run(a),
         Command::BenchPipeline(a) => bench_pipeline::run(a),

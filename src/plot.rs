@@ -98,3 +98,40 @@ pub fn drive_plot(run: &Run, path: &Path) -> anyhow::Result<()> {
     root.present().map_err(|e| plot_err(e, path))?;
     Ok(())
 }
+
+/// Training and validation loss per epoch, with the validation MAE on a second axis.
+pub fn training_curves_plot(epochs: &[mountnet_model::train::EpochLog], title: &str, path: &Path) -> anyhow::Result<()> {
+    prepare(path)?;
+    let n = epochs.len().max(2) as f64;
+    let y_max = epochs.iter().flat_map(|e| [e.train_loss, e.val_loss]).filter(|v| v.is_finite()).fold(0.1, f64::max) * 1.1;
+    let mae_max = epochs.iter().map(|e| e.val_mae_deg).filter(|v| v.is_finite()).fold(10.0, f64::max) * 1.1;
+    let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(e, path))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .right_y_label_area_size(55)
+        .build_cartesian_2d(1.0..n, 0.0..y_max)
+        .map_err(|e| plot_err(e, path))?
+        .set_secondary_coord(1.0..n, 0.0..mae_max);
+    chart.configure_mesh().x_desc("epoch").y_desc("loss (1 − cos)").draw().map_err(|e| plot_err(e, path))?;
+    chart.configure_secondary_axes().y_desc("validation MAE (deg)").draw().map_err(|e| plot_err(e, path))?;
+    let series = [("train loss", BLUE, 0), ("validation loss", RED, 1)];
+    for (label, c, k) in series {
+        chart
+            .draw_series(LineSeries::new(epochs.iter().map(|e| (e.epoch as f64, if k == 0 { e.train_loss } else { e.val_loss })), c.stroke_width(2)))
+            .map_err(|e| plot_err(e, path))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+    }
+    chart
+        .draw_secondary_series(LineSeries::new(epochs.iter().map(|e| (e.epoch as f64, e.val_mae_deg)), GREEN.stroke_width(2)))
+        .map_err(|e| plot_err(e, path))?
+        .label("validation MAE (right axis)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN));
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| plot_err(e, path))?;
+    root.present().map_err(|e| plot_err(e, path))?;
+    Ok(())
+}

@@ -51,7 +51,7 @@ fn push_pipeline(cfg: &PipelineConfig, samples: &[ImuSample], out: &mut Vec<YawE
 
 fn run_infer_smoother(cfg: &PipelineConfig, level: &[LevelSample], raw: &mut Vec<RawYaw>, out: &mut Vec<YawEstimate>) -> usize {
     let mut infer = InferStage::new(make_estimator(cfg).expect("estimator"), cfg.motion);
-    let mut smoother = Smoother::new(cfg.smoother);
+    let mut smoother = Smoother::new(cfg.smoother_config());
     out.clear();
     for l in level {
         raw.clear();

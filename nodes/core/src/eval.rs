@@ -7,7 +7,7 @@ use serde::Serialize;
 use crate::convention::{angle_diff_deg, rotate_samples, rotate_samples_with_change, wrap_deg};
 use crate::drive::Drive;
 use crate::message::{EstimateState, YawEstimate};
-use crate::pipeline::{Pipeline, PipelineConfig};
+use crate::pipeline::{EstimatorFactory, Pipeline, PipelineConfig};
 use crate::preprocess::PreprocessStats;
 
 /// Times at which the error is reported, seconds.
@@ -81,6 +81,7 @@ pub fn run_drive(
     rotation_deg: f64,
     change: Option<(f64, f64)>,
     cfg: &PipelineConfig,
+    factory: EstimatorFactory<'_>,
 ) -> Result<Run, String> {
     let mut samples = drive.samples.clone();
     let t0 = samples.first().map(|s| s.t_ns).unwrap_or(0);
@@ -92,7 +93,7 @@ pub fn run_drive(
     if !ok {
         return Err(format!("{}: no finite sample to rotate", drive.meta.name));
     }
-    let mut p = Pipeline::new(cfg)?;
+    let mut p = Pipeline::with_factory(cfg, factory)?;
     let est = p.run(&samples);
     let truth = |t: u64| match (change, t_change) {
         (Some((_, second)), Some(tc)) if t >= tc => wrap_deg(base_deg + second),

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::estimator::{Classical, ClassicalConfig, Estimator};
 use crate::message::{ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_MOVING, RAW_FLAG_VALID, RAW_FLAG_WINDOW};
 use crate::preprocess::{PreprocessConfig, PreprocessStats, Preprocessor};
-use crate::smoother::{Smoother, SmootherConfig};
+use crate::smoother::{Smoother, SmootherConfig, SmootherMode};
 use crate::window::{Motion, MotionConfig, Step, Windower};
 
 /// A pipeline stage: one input in, zero or more outputs appended to `out`.
@@ -38,8 +38,30 @@ pub enum EstimatorKind {
     /// The classical, GNSS-free estimator.
     #[default]
     Classical,
-    /// The MountNet CNN (not available in this build yet).
+    /// The MountNet CNN (`mountnet-model`), with the model chosen by [`ModelKind`].
     Mountnet,
+}
+
+/// Which MountNet model (weights shipped in `models/`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    /// The project's default: the rotation-equivariant evidence network.
+    #[default]
+    Default,
+    /// The paper's CNN, kept for the Table 1 comparison.
+    Paper,
+}
+
+impl std::str::FromStr for ModelKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "default" => Ok(ModelKind::Default),
+            "paper" => Ok(ModelKind::Paper),
+            _ => Err(format!("unknown model '{s}', expected 'default' or 'paper'")),
+        }
+    }
 }
 
 impl std::str::FromStr for EstimatorKind {
@@ -63,17 +85,38 @@ pub struct PipelineConfig {
     pub motion: MotionConfig,
     /// Which estimator.
     pub estimator: EstimatorKind,
+    /// Which MountNet model, when the estimator is `mountnet`.
+    pub model: ModelKind,
     /// Classical estimator parameters.
     pub classical: ClassicalConfig,
     /// Smoother parameters.
     pub smoother: SmootherConfig,
 }
 
-/// Build the configured estimator.
+impl PipelineConfig {
+    /// The smoother parameters with `mode = auto` resolved: the paper's
+    /// average for `classical` and `--model paper`, evidence fusion for the
+    /// default MountNet model.
+    pub fn smoother_config(&self) -> SmootherConfig {
+        let mode = match (self.smoother.mode, self.estimator, self.model) {
+            (SmootherMode::Auto, EstimatorKind::Mountnet, ModelKind::Default) => SmootherMode::Fusion,
+            (SmootherMode::Auto, _, _) => SmootherMode::Average,
+            (m, _, _) => m,
+        };
+        SmootherConfig { mode, ..self.smoother }
+    }
+}
+
+/// Builds an estimator from the config. The core library knows only
+/// `classical` ([`make_estimator`]); `mountnet_model::make_estimator` adds
+/// MountNet and is what the tools and nodes pass.
+pub type EstimatorFactory<'a> = &'a dyn Fn(&PipelineConfig) -> Result<Box<dyn Estimator>, String>;
+
+/// Build the configured estimator when it is one the core library holds.
 pub fn make_estimator(cfg: &PipelineConfig) -> Result<Box<dyn Estimator>, String> {
     match cfg.estimator {
         EstimatorKind::Classical => Ok(Box::new(Classical::new(cfg.classical))),
-        EstimatorKind::Mountnet => Err("the 'mountnet' estimator is not in this build yet (issue 5); use --estimator classical".into()),
+        EstimatorKind::Mountnet => Err("the 'mountnet' estimator lives in mountnet-model; build the pipeline with mountnet_model::make_estimator".into()),
     }
 }
 
@@ -154,12 +197,17 @@ pub struct Pipeline {
 }
 
 impl Pipeline {
-    /// Build the chain from `cfg`.
+    /// Build the chain from `cfg` with the core library's estimators.
     pub fn new(cfg: &PipelineConfig) -> Result<Self, String> {
+        Self::with_factory(cfg, &make_estimator)
+    }
+
+    /// Build the chain from `cfg`, the estimator made by `factory`.
+    pub fn with_factory(cfg: &PipelineConfig, factory: EstimatorFactory) -> Result<Self, String> {
         Ok(Pipeline {
             pre: Preprocessor::new(cfg.preprocess),
-            infer: InferStage::new(make_estimator(cfg)?, cfg.motion),
-            smoother: Smoother::new(cfg.smoother),
+            infer: InferStage::new(factory(cfg)?, cfg.motion),
+            smoother: Smoother::new(cfg.smoother_config()),
             level_buf: Vec::with_capacity(64),
             raw_buf: Vec::with_capacity(8),
         })

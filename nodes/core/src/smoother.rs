@@ -1,8 +1,17 @@
-//! The real-time smoother of the paper's Algorithm 1, on the unit circle.
+//! The smoother stage, in two modes.
 //!
-//! Every 0.5 s step it averages the last N = min(30, k) raw outputs as unit
-//! vectors (so nothing breaks at ±180°), optionally weighted by their
-//! confidence. When the vehicle is stationary it holds the estimate.
+//! - [`SmootherMode::Average`], the paper's Algorithm 1 on the unit circle:
+//!   every 0.5 s step it averages the last N = min(30, k) raw outputs as unit
+//!   vectors (so nothing breaks at ±180°), optionally weighted by their
+//!   confidence.
+//! - [`SmootherMode::Fusion`], evidence fusion: every raw output carries an
+//!   evidence vector whose length is its weight; the smoother sums them with
+//!   exponential forgetting (a long and a short memory) and takes the angle
+//!   of the sum. When the short sum disagrees with the long one by more than
+//!   `change_deg` for `change_steps` steps, the box was re-mounted and the
+//!   long sum restarts from the short one.
+//!
+//! In both modes the estimate is held while the vehicle is stationary.
 
 use nalgebra::{Rotation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
@@ -12,19 +21,89 @@ use crate::message::{EstimateState, RawYaw, YawEstimate, RAW_FLAG_WINDOW};
 /// Most raw outputs averaged (the paper's N = 30, i.e. 15 s at 2 Hz).
 pub const MAX_N: usize = 30;
 
+/// How raw outputs are combined.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SmootherMode {
+    /// The estimator's own choice: `average` for `classical` and the paper's
+    /// model, `fusion` for the default MountNet model.
+    #[default]
+    Auto,
+    /// The paper's Algorithm 1: mean of the last N unit vectors.
+    Average,
+    /// Sums of evidence vectors with forgetting and re-mount detection.
+    Fusion,
+}
+
+impl std::str::FromStr for SmootherMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(SmootherMode::Auto),
+            "average" => Ok(SmootherMode::Average),
+            "fusion" => Ok(SmootherMode::Fusion),
+            _ => Err(format!("unknown smoother '{s}', expected 'auto', 'average' or 'fusion'")),
+        }
+    }
+}
+
 /// Parameters of the smoother.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SmootherConfig {
-    /// Window length N (at most [`MAX_N`]).
+    /// Combination mode.
+    pub mode: SmootherMode,
+    /// Average: window length N (at most [`MAX_N`]).
     pub n: usize,
-    /// Weight each raw output by its confidence (the evidence vector) instead of equally.
+    /// Average: weight each raw output by its confidence instead of equally.
     pub weighted: bool,
+    /// Fusion: memory of the long evidence sum, seconds of driving.
+    pub memory_s: f64,
+    /// Fusion: memory of the short evidence sum used to detect a re-mount, seconds of driving.
+    pub change_memory_s: f64,
+    /// Fusion: a re-mount is declared when the short sum's angle differs from
+    /// the long sum's by more than this, degrees ...
+    pub change_deg: f64,
+    /// ... while the short sum's confidence is at least this ...
+    pub change_min_confidence: f64,
+    /// ... for this many consecutive moving steps.
+    pub change_steps: u32,
+    /// Fusion: evidence length at which the confidence is 0.5 (the model's
+    /// calibration replaces it when the estimator provides one; 0 = keep).
+    pub half_confidence_evidence: f64,
 }
 
 impl Default for SmootherConfig {
     fn default() -> Self {
-        SmootherConfig { n: MAX_N, weighted: false }
+        SmootherConfig {
+            mode: SmootherMode::Auto,
+            n: MAX_N,
+            weighted: false,
+            memory_s: 120.0,
+            change_memory_s: 5.0,
+            change_deg: 30.0,
+            change_min_confidence: 0.5,
+            change_steps: 4,
+            half_confidence_evidence: 1.0,
+        }
+    }
+}
+
+/// Exponentially forgotten sum of evidence vectors.
+#[derive(Clone, Copy, Debug, Default)]
+struct EvidenceSum {
+    v: [f64; 2],
+}
+
+impl EvidenceSum {
+    fn add(&mut self, e: [f64; 2], lambda: f64) {
+        self.v = [self.v[0] * lambda + e[0], self.v[1] * lambda + e[1]];
+    }
+    fn len(&self) -> f64 {
+        self.v[0].hypot(self.v[1])
+    }
+    fn angle(&self) -> f64 {
+        self.v[1].atan2(self.v[0])
     }
 }
 
@@ -32,6 +111,10 @@ impl Default for SmootherConfig {
 #[derive(Clone, Debug)]
 pub struct Smoother {
     cfg: SmootherConfig,
+    long: EvidenceSum,
+    short: EvidenceSum,
+    disagree: u32,
+    changes: u32,
     ring: [[f64; 2]; MAX_N],
     conf: [f64; MAX_N],
     head: usize,
@@ -45,7 +128,7 @@ impl Smoother {
     /// A fresh smoother.
     pub fn new(cfg: SmootherConfig) -> Self {
         let cfg = SmootherConfig { n: cfg.n.clamp(1, MAX_N), ..cfg };
-        Smoother { cfg, ring: [[0.0; 2]; MAX_N], conf: [0.0; MAX_N], head: 0, len: 0, k: 0, yaw: f64::NAN, confidence: 0.0 }
+        Smoother { cfg, long: EvidenceSum::default(), short: EvidenceSum::default(), disagree: 0, changes: 0, ring: [[0.0; 2]; MAX_N], conf: [0.0; MAX_N], head: 0, len: 0, k: 0, yaw: f64::NAN, confidence: 0.0 }
     }
 
     /// Forget everything (alignment reset).
@@ -58,6 +141,60 @@ impl Smoother {
         self.k
     }
 
+    /// Re-mounts detected so far (fusion mode).
+    pub fn changes(&self) -> u32 {
+        self.changes
+    }
+
+    /// The combination mode in use.
+    pub fn mode(&self) -> SmootherMode {
+        self.cfg.mode
+    }
+
+    fn fusion_confidence(&self, len: f64) -> f64 {
+        let h = self.cfg.half_confidence_evidence.max(1e-9);
+        len / (len + h)
+    }
+
+    /// Fusion mode: add one evidence vector and return (yaw, confidence).
+    fn fuse(&mut self, e: [f64; 2]) -> (f64, f64) {
+        let lambda = (-0.5 / self.cfg.memory_s.max(0.5)).exp();
+        let lambda_s = (-0.5 / self.cfg.change_memory_s.max(0.5)).exp();
+        self.long.add(e, lambda);
+        self.short.add(e, lambda_s);
+        let d = mountnet_angle_diff(self.short.angle(), self.long.angle()).abs();
+        if d > self.cfg.change_deg.to_radians() && self.fusion_confidence(self.short.len()) >= self.cfg.change_min_confidence {
+            self.disagree += 1;
+            if self.disagree >= self.cfg.change_steps {
+                self.long = self.short;
+                self.disagree = 0;
+                self.changes += 1;
+            }
+        } else {
+            self.disagree = 0;
+        }
+        (self.long.angle(), self.fusion_confidence(self.long.len()))
+    }
+
+    fn average(&mut self, raw: &RawYaw) -> (f64, f64) {
+        let y = raw.yaw_rad as f64;
+        let w = if self.cfg.weighted { (raw.confidence as f64).max(1e-6) } else { 1.0 };
+        self.ring[self.head] = [w * y.cos(), w * y.sin()];
+        self.conf[self.head] = raw.confidence as f64;
+        self.head = (self.head + 1) % self.cfg.n;
+        self.len = (self.len + 1).min(self.cfg.n);
+        let (mut sx, mut sy, mut sw, mut sc) = (0.0, 0.0, 0.0, 0.0);
+        for i in 0..self.len {
+            sx += self.ring[i][0];
+            sy += self.ring[i][1];
+            sw += (self.ring[i][0].powi(2) + self.ring[i][1].powi(2)).sqrt();
+            sc += self.conf[i];
+        }
+        // Concentration of the averaged vectors times their mean confidence.
+        let r = if sw > 0.0 { (sx * sx + sy * sy).sqrt() / sw } else { 0.0 };
+        (sy.atan2(sx), r * sc / self.len as f64)
+    }
+
     /// Process one raw output.
     pub fn update(&mut self, raw: &RawYaw) -> YawEstimate {
         let has_window = raw.flags & RAW_FLAG_WINDOW != 0;
@@ -66,24 +203,13 @@ impl Smoother {
         } else if !raw.is_moving() {
             EstimateState::Stationary
         } else if raw.is_valid() {
-            let y = raw.yaw_rad as f64;
-            let w = if self.cfg.weighted { (raw.confidence as f64).max(1e-6) } else { 1.0 };
-            self.ring[self.head] = [w * y.cos(), w * y.sin()];
-            self.conf[self.head] = raw.confidence as f64;
-            self.head = (self.head + 1) % self.cfg.n;
-            self.len = (self.len + 1).min(self.cfg.n);
             self.k += 1;
-            let (mut sx, mut sy, mut sw, mut sc) = (0.0, 0.0, 0.0, 0.0);
-            for i in 0..self.len {
-                sx += self.ring[i][0];
-                sy += self.ring[i][1];
-                sw += (self.ring[i][0].powi(2) + self.ring[i][1].powi(2)).sqrt();
-                sc += self.conf[i];
-            }
-            self.yaw = sy.atan2(sx);
-            // Concentration of the averaged vectors times their mean confidence.
-            let r = if sw > 0.0 { (sx * sx + sy * sy).sqrt() / sw } else { 0.0 };
-            self.confidence = r * sc / self.len as f64;
+            let (yaw, conf) = match self.cfg.mode {
+                SmootherMode::Fusion => self.fuse([raw.vector[0] as f64, raw.vector[1] as f64]),
+                SmootherMode::Average | SmootherMode::Auto => self.average(raw),
+            };
+            self.yaw = yaw;
+            self.confidence = conf;
             EstimateState::Tracking
         } else if self.k == 0 {
             EstimateState::WarmingUp
@@ -109,6 +235,10 @@ impl Smoother {
             n: self.k,
         }
     }
+}
+
+fn mountnet_angle_diff(a: f64, b: f64) -> f64 {
+    crate::convention::wrap_pi(a - b)
 }
 
 /// The full mounting rotation sensor → vehicle (x forward, y left, z up) as
@@ -170,6 +300,46 @@ mod tests {
             e = s.update(&raw(40.0, true));
         }
         assert!(((e.yaw_rad as f64).to_degrees() - 40.0).abs() < 1e-4);
+    }
+
+    fn ev(deg: f64, len: f64) -> RawYaw {
+        let r = deg.to_radians();
+        RawYaw { yaw_rad: r as f32, vector: [(len * r.cos()) as f32, (len * r.sin()) as f32], confidence: 0.5, flags: RAW_FLAG_WINDOW | RAW_FLAG_VALID | RAW_FLAG_MOVING, ..Default::default() }
+    }
+
+    #[test]
+    fn fusion_weights_by_evidence_length() {
+        let mut s = Smoother::new(SmootherConfig { mode: SmootherMode::Fusion, ..SmootherConfig::default() });
+        // Strong evidence at 10°, weak at 90°: the sum stays near 10°.
+        let mut e = YawEstimate::default();
+        for i in 0..40 {
+            e = s.update(&if i % 2 == 0 { ev(10.0, 1.0) } else { ev(90.0, 0.05) });
+        }
+        let deg = (e.yaw_rad as f64).to_degrees();
+        assert!((deg - 12.0).abs() < 2.0, "fused to {deg}");
+        assert!(e.confidence > 0.9, "confidence {}", e.confidence);
+        assert_eq!(s.changes(), 0);
+    }
+
+    #[test]
+    fn fusion_detects_a_remount() {
+        let mut s = Smoother::new(SmootherConfig { mode: SmootherMode::Fusion, ..SmootherConfig::default() });
+        for _ in 0..200 {
+            s.update(&ev(0.0, 0.3));
+        }
+        let mut steps = 0;
+        let mut e = YawEstimate::default();
+        while steps < 40 {
+            e = s.update(&ev(60.0, 0.3));
+            steps += 1;
+            if ((e.yaw_rad as f64).to_degrees() - 60.0).abs() < 1.0 {
+                break;
+            }
+        }
+        assert_eq!(s.changes(), 1);
+        assert!(steps <= 12, "took {steps} steps");
+        // Without the change detector the long sum would still point near 0° after 6 s.
+        let _ = e;
     }
 
     #[test]

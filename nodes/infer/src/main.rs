@@ -2,7 +2,8 @@
 
 use anyhow::anyhow;
 use clap::Parser;
-use mountnet_core::pipeline::{make_estimator, InferStage};
+use mountnet_core::pipeline::InferStage;
+use mountnet_model::make_estimator;
 use mountnet_runtime::bus::{IMU_LEVEL, YAW_RAW};
 use mountnet_runtime::config::PipelineFile;
 

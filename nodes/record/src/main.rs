@@ -45,16 +45,17 @@ struct Args {
     config: PathBuf,
 }
 
-/// The estimator's identity for the `build` metadata: (model, SHA-256 of its weights).
-/// The classical estimator has no weights; the learned MountNet estimator is to give
-/// the hash of the weights file it loaded here.
+/// The estimator's identity for the `build` metadata: (model, hash of its weights).
+/// The classical estimator has no weights; MountNet gives its architecture and the
+/// FNV-1a hash of the embedded weights it runs (the same hash the bridge's status shows).
 pub fn model_identity(params: &PipelineConfig) -> (String, String) {
-    let model = serde_json::to_value(params.estimator).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_else(|| format!("{:?}", params.estimator));
-    let weights = match params.estimator {
-        EstimatorKind::Classical => "none (classical estimator has no weights)".to_string(),
-        EstimatorKind::Mountnet => "unknown (the mountnet estimator is not in this build)".to_string(),
-    };
-    (model, weights)
+    match params.estimator {
+        EstimatorKind::Classical => ("classical".to_string(), "none (classical estimator has no weights)".to_string()),
+        EstimatorKind::Mountnet => match mountnet_model::shipped_model(params.model) {
+            Ok(m) => (format!("mountnet/{}", m.info.arch.name()), m.hash()),
+            Err(e) => ("mountnet".to_string(), format!("unloadable: {e}")),
+        },
+    }
 }
 
 /// Names the user's config file when `--config` is a launcher's resolved copy of it, so

@@ -17,6 +17,6 @@ struct Args {
 fn main() {
     mountnet_runtime::node::node_main("smooth", || {
         let cfg = PipelineFile::load(&Args::parse().config)?;
-        mountnet_runtime::node::run_stage("smooth", YAW_RAW, YAW_ESTIMATE, Smoother::new(cfg.params.smoother))
+        mountnet_runtime::node::run_stage("smooth", YAW_RAW, YAW_ESTIMATE, Smoother::new(cfg.params.smoother_config()))
     })
 }

@@ -1,0 +1,71 @@
+//! Inference speed of the shipped models.
+//!
+//! - `infer/<model>/batch1`: one window through [`MountnetEstimator::infer`]
+//!   (features + candle forward), the per-step cost in the pipeline;
+//! - `infer/<model>/batch256`: 256 windows in one forward (throughput);
+//! - `infer/default/features`: the feature computation alone.
+//!
+//! Run with one thread for the per-core figures:
+//! `RAYON_NUM_THREADS=1 cargo bench -p mountnet-model --bench infer`.
+
+use candle_core::{Device, Tensor};
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use mountnet_core::pipeline::ModelKind;
+use mountnet_core::window::{CHANNELS, WINDOW_LEN};
+use mountnet_model::estimator::MountnetEstimator;
+use mountnet_model::features::{equivariant_input, paper_input, BASIS, INV_CHANNELS};
+use mountnet_model::weights::Net;
+
+fn window(k: usize) -> [[f32; CHANNELS]; WINDOW_LEN] {
+    let mut w = [[0.0f32; CHANNELS]; WINDOW_LEN];
+    for (t, x) in w.iter_mut().enumerate() {
+        let t = (t + k) as f32 * 0.05;
+        *x = [(t * 1.3).sin(), (t * 0.7).cos() * 0.5, 0.3 * (t * 9.0).sin(), 0.01 * (t * 5.0).sin(), -0.02 * t.cos(), 0.1 * (t * 0.3).sin()];
+    }
+    w
+}
+
+fn bench(c: &mut Criterion) {
+    for (name, kind) in [("default", ModelKind::Default), ("paper", ModelKind::Paper)] {
+        let Ok(model) = mountnet_model::shipped_model(kind) else {
+            eprintln!("skipping {name}: no shipped weights in this build");
+            continue;
+        };
+        let mut est = MountnetEstimator::new(model);
+        let w = window(0);
+        c.bench_function(&format!("infer/{name}/batch1"), |b| b.iter(|| est.infer(std::hint::black_box(&w)).unwrap()));
+
+        let n = 256;
+        let model = mountnet_model::shipped_model(kind).unwrap();
+        let mut g = c.benchmark_group(format!("infer/{name}"));
+        g.throughput(Throughput::Elements(n as u64));
+        match &model.net {
+            Net::Paper(net) => {
+                let mut x = vec![0.0f32; n * CHANNELS * WINDOW_LEN];
+                for (i, chunk) in x.chunks_mut(CHANNELS * WINDOW_LEN).enumerate() {
+                    paper_input(&window(i), model.info.gyro_scale, chunk);
+                }
+                let x = Tensor::from_vec(x, (n, CHANNELS, WINDOW_LEN), &Device::Cpu).unwrap();
+                g.bench_function("batch256", |b| b.iter(|| net.forward_t(&x, false).unwrap()));
+            }
+            Net::Equivariant(net) => {
+                let mut inv = vec![0.0f32; n * INV_CHANNELS * WINDOW_LEN];
+                let mut basis = vec![0.0f32; n * 2 * BASIS * WINDOW_LEN];
+                for i in 0..n {
+                    equivariant_input(&window(i), &mut inv[i * INV_CHANNELS * WINDOW_LEN..(i + 1) * INV_CHANNELS * WINDOW_LEN], &mut basis[i * 2 * BASIS * WINDOW_LEN..(i + 1) * 2 * BASIS * WINDOW_LEN]);
+                }
+                let inv = Tensor::from_vec(inv, (n, INV_CHANNELS, WINDOW_LEN), &Device::Cpu).unwrap();
+                let basis = Tensor::from_vec(basis, (n, 2 * BASIS, WINDOW_LEN), &Device::Cpu).unwrap();
+                g.bench_function("batch256", |b| b.iter(|| net.forward_t(&inv, &basis, false).unwrap()));
+            }
+        }
+        g.finish();
+        if kind == ModelKind::Default {
+            let (mut inv, mut basis) = (vec![0.0f32; INV_CHANNELS * WINDOW_LEN], vec![0.0f32; 2 * BASIS * WINDOW_LEN]);
+            c.bench_function("infer/default/features", |b| b.iter(|| equivariant_input(std::hint::black_box(&w), &mut inv, &mut basis)));
+        }
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

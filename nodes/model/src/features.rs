@@ -1,0 +1,122 @@
+//! Network inputs made from a levelled 5 s window (pure arithmetic, no candle,
+//! no allocation): the paper's raw 6-channel input and the equivariant
+//! model's rotation-invariant features plus its horizontal basis vectors.
+
+use mountnet_core::window::{CHANNELS, WINDOW_LEN};
+
+/// A levelled window: acc x', y', z' (gravity removed), gyro x', y', z'.
+pub type WindowData = [[f32; CHANNELS]; WINDOW_LEN];
+
+/// Channels of the rotation-invariant feature input.
+pub const INV_CHANNELS: usize = 8;
+/// Horizontal basis vectors per time step: a_h, R90·a_h, ω_h, R90·ω_h.
+pub const BASIS: usize = 4;
+/// Gyro scale of the equivariant model's features (rad/s → comparable to m/s²).
+pub const GYRO_FEATURE_SCALE: f32 = 10.0;
+
+/// Rotate a window's horizontal axes by `delta` radians about up (the
+/// convention's synthetic mounting: a mounting ψ becomes ψ + δ).
+pub fn rotate_window(w: &mut WindowData, delta: f32) {
+    let (s, c) = delta.sin_cos();
+    for x in w.iter_mut() {
+        let (ax, ay) = (x[0], x[1]);
+        x[0] = c * ax - s * ay;
+        x[1] = s * ax + c * ay;
+        let (gx, gy) = (x[3], x[4]);
+        x[3] = c * gx - s * gy;
+        x[4] = s * gx + c * gy;
+    }
+}
+
+/// The paper's input, channel-major `[6][100]`, with the gyro channels
+/// multiplied by `gyro_scale` (1 is the paper's literal recipe).
+pub fn paper_input(w: &WindowData, gyro_scale: f32, out: &mut [f32]) {
+    debug_assert_eq!(out.len(), CHANNELS * WINDOW_LEN);
+    for (t, x) in w.iter().enumerate() {
+        for c in 0..CHANNELS {
+            let k = if c >= 3 { gyro_scale } else { 1.0 };
+            out[c * WINDOW_LEN + t] = x[c] * k;
+        }
+    }
+}
+
+/// The equivariant model's input.
+///
+/// - `inv`, `[8][100]`: a_z, ω_z, |a_h|, |ω_h|, a_h·ω_h, a_h×ω_h, |Δa_h|,
+///   a_h×Δa_h (gyro scaled by [`GYRO_FEATURE_SCALE`]): unchanged by any
+///   rotation about up;
+/// - `basis`, `[2][4][100]`: the x then y components of a_h, R90·a_h, ω_h,
+///   R90·ω_h, which turn with the mounting.
+///
+/// The network weighs the basis vectors with functions of `inv` only, so
+/// its output turns exactly with the mounting.
+pub fn equivariant_input(w: &WindowData, inv: &mut [f32], basis: &mut [f32]) {
+    debug_assert_eq!(inv.len(), INV_CHANNELS * WINDOW_LEN);
+    debug_assert_eq!(basis.len(), 2 * BASIS * WINDOW_LEN);
+    let g = GYRO_FEATURE_SCALE;
+    let n = WINDOW_LEN;
+    for t in 0..n {
+        let x = &w[t];
+        let (ax, ay, az) = (x[0], x[1], x[2]);
+        let (wx, wy, wz) = (x[3] * g, x[4] * g, x[5] * g);
+        let p = if t > 0 { &w[t - 1] } else { x };
+        let (dx, dy) = (ax - p[0], ay - p[1]);
+        let f = [az, wz, ax.hypot(ay), wx.hypot(wy), ax * wx + ay * wy, ax * wy - ay * wx, dx.hypot(dy), ax * dy - ay * dx];
+        for (c, v) in f.iter().enumerate() {
+            inv[c * n + t] = *v;
+        }
+        let bx = [ax, -ay, wx, -wy];
+        let by = [ay, ax, wy, wx];
+        for k in 0..BASIS {
+            basis[k * n + t] = bx[k];
+            basis[(BASIS + k) * n + t] = by[k];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn window() -> WindowData {
+        let mut w = [[0.0f32; CHANNELS]; WINDOW_LEN];
+        for (t, x) in w.iter_mut().enumerate() {
+            let t = t as f32 * 0.05;
+            *x = [(t * 1.3).sin(), (t * 0.7).cos() * 0.5, 0.1 * t.sin(), 0.01 * t, -0.02 * t.cos(), 0.1 * (t * 0.3).sin()];
+        }
+        w
+    }
+
+    #[test]
+    fn invariants_do_not_change_and_basis_turns_with_a_rotation() {
+        let w = window();
+        let mut r = w;
+        rotate_window(&mut r, 0.7);
+        let (mut i1, mut i2) = ([0.0; INV_CHANNELS * WINDOW_LEN], [0.0; INV_CHANNELS * WINDOW_LEN]);
+        let (mut b1, mut b2) = ([0.0; 2 * BASIS * WINDOW_LEN], [0.0; 2 * BASIS * WINDOW_LEN]);
+        equivariant_input(&w, &mut i1, &mut b1);
+        equivariant_input(&r, &mut i2, &mut b2);
+        for (a, b) in i1.iter().zip(&i2) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+        let (s, c) = 0.7f32.sin_cos();
+        for j in 0..BASIS * WINDOW_LEN {
+            let (x, y) = (b1[j], b1[BASIS * WINDOW_LEN + j]);
+            assert!((b2[j] - (c * x - s * y)).abs() < 1e-5);
+            assert!((b2[BASIS * WINDOW_LEN + j] - (s * x + c * y)).abs() < 1e-5);
+        }
+        // A rotation by zero changes nothing, one by 2π neither.
+        let mut z = w;
+        rotate_window(&mut z, std::f32::consts::TAU);
+        assert!((z[10][0] - w[10][0]).abs() < 1e-5);
+    }
+
+    #[test]
+    fn paper_input_is_channel_major_and_scales_gyro() {
+        let w = window();
+        let mut out = [0.0; CHANNELS * WINDOW_LEN];
+        paper_input(&w, 10.0, &mut out);
+        assert_eq!(out[3], w[3][0]);
+        assert_eq!(out[5 * WINDOW_LEN + 7], w[7][5] * 10.0);
+    }
+}

@@ -1,0 +1,78 @@
+//! MountNet in candle: the networks, the training data, training, weights
+//! files, and the `mountnet` estimator that the pipeline and the tools run.
+//!
+//! - [`arch`]: the paper's CNN ([`arch::PaperNet`]) and the default
+//!   rotation-equivariant evidence network ([`arch::EquiNet`]);
+//! - [`features`]: network inputs from a levelled window;
+//! - [`dataset`]: drives → preprocessed tracks, the split, augmentation;
+//! - [`synth`]: synthetic drives (vehicle dynamics + MEMS sensor model);
+//! - [`train`]: the training loop;
+//! - [`weights`]: weights files with checked metadata;
+//! - [`estimator`]: [`estimator::MountnetEstimator`].
+//!
+//! The shipped weights (`models/`) are embedded in the binary; see
+//! [`make_estimator`].
+
+pub mod arch;
+pub mod dataset;
+pub mod estimator;
+pub mod features;
+pub mod synth;
+pub mod train;
+pub mod weights;
+
+use std::path::Path;
+
+use mountnet_core::estimator::Estimator;
+use mountnet_core::pipeline::{EstimatorKind, ModelKind, PipelineConfig};
+
+use estimator::MountnetEstimator;
+use weights::{Model, ModelError};
+
+/// The shipped default model's weights (`models/mountnet-default.safetensors`).
+pub static DEFAULT_WEIGHTS: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/mountnet-default.safetensors"));
+/// The shipped paper model's weights (`models/mountnet-paper.safetensors`).
+pub static PAPER_WEIGHTS: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/mountnet-paper.safetensors"));
+
+/// The shipped model of kind `kind`.
+pub fn shipped_model(kind: ModelKind) -> Result<Model, ModelError> {
+    match kind {
+        ModelKind::Default => Model::from_bytes(DEFAULT_WEIGHTS, "embedded models/mountnet-default.safetensors"),
+        ModelKind::Paper => Model::from_bytes(PAPER_WEIGHTS, "embedded models/mountnet-paper.safetensors"),
+    }
+}
+
+/// The model the config asks for: `weights` when given, else the shipped one.
+pub fn load_model(cfg: &PipelineConfig, weights: Option<&Path>) -> Result<Model, ModelError> {
+    match weights {
+        Some(p) => Model::load(p),
+        None => shipped_model(cfg.model),
+    }
+}
+
+/// Build the configured estimator (`classical` from the core library,
+/// `mountnet` with the shipped weights); an
+/// [`mountnet_core::pipeline::EstimatorFactory`].
+pub fn make_estimator(cfg: &PipelineConfig) -> Result<Box<dyn Estimator>, String> {
+    make_estimator_with(cfg, None)
+}
+
+/// [`make_estimator`] with a weights file instead of the shipped model.
+pub fn make_estimator_with(cfg: &PipelineConfig, weights: Option<&Path>) -> Result<Box<dyn Estimator>, String> {
+    match cfg.estimator {
+        EstimatorKind::Classical => mountnet_core::pipeline::make_estimator(cfg),
+        EstimatorKind::Mountnet => Ok(Box::new(MountnetEstimator::new(load_model(cfg, weights).map_err(|e| e.to_string())?))),
+    }
+}
+
+/// Identity of the model a config runs, for recordings and status queries:
+/// `"<estimator>/<model> <hash>"`, or `"classical (no weights)"`.
+pub fn model_identity(cfg: &PipelineConfig, weights: Option<&Path>) -> String {
+    match cfg.estimator {
+        EstimatorKind::Classical => "classical (no weights)".to_string(),
+        EstimatorKind::Mountnet => match load_model(cfg, weights) {
+            Ok(m) => format!("mountnet/{} {}", m.info.arch.name(), m.hash()),
+            Err(e) => format!("mountnet (unloadable: {e})"),
+        },
+    }
+}

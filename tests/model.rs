@@ -1,0 +1,125 @@
+//! MountNet end to end through the `mountnet` command: the shipped models'
+//! accuracy on `recordings/` (drives that training never saw), the sign
+//! convention, bad weights files, and a training smoke run.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+mod common;
+use common::{root, tmpdir};
+
+fn mountnet(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_mountnet")).args(args).output().expect("run mountnet")
+}
+
+fn recording(name: &str) -> String {
+    root().join("recordings").join(name).display().to_string()
+}
+
+fn final_yaw(args: &[&str]) -> f64 {
+    let out = mountnet(args);
+    assert!(out.status.success(), "failed: {}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let last: serde_json::Value = serde_json::from_str(text.lines().last().expect("some lines")).unwrap();
+    last["yaw_deg"].as_f64().expect("a final estimate")
+}
+
+fn wrap(d: f64) -> f64 {
+    let mut d = d % 360.0;
+    if d > 180.0 {
+        d -= 360.0;
+    } else if d <= -180.0 {
+        d += 360.0;
+    }
+    d
+}
+
+/// The shipped default model on the two bundled drives (both in the
+/// split's test subset), at mountings around the full circle: the final
+/// estimate is within 8° of the truth. Measured: see the README table.
+#[test]
+fn shipped_default_model_is_accurate_on_the_recordings() {
+    for drive in ["kitti_2011_10_03_drive_0047.mcap", "kitti_2011_09_26_drive_0029.mcap"] {
+        for rot in [-150.0, -60.0, 0.0, 45.0, 120.0, 179.0] {
+            let r = format!("{rot}");
+            let y = final_yaw(&["estimate", &recording(drive), "--estimator", "mountnet", "--rotate-deg", &r, "--json"]);
+            let err = wrap(y - rot);
+            assert!(err.abs() < 8.0, "{drive} rotated {rot}°: final {y:.1}°, error {err:.1}°");
+        }
+    }
+}
+
+/// Rotate by +30° and the estimate moves by +30° (the convention), for both shipped models.
+#[test]
+fn estimates_turn_with_the_mounting() {
+    for model in ["default", "paper"] {
+        let d = recording("kitti_2011_10_03_drive_0047.mcap");
+        let a = final_yaw(&["estimate", &d, "--estimator", "mountnet", "--model", model, "--json"]);
+        let b = final_yaw(&["estimate", &d, "--estimator", "mountnet", "--model", model, "--rotate-deg", "30", "--json"]);
+        let moved = wrap(b - a);
+        let tol = if model == "default" { 1.0 } else { 15.0 };
+        assert!((moved - 30.0).abs() < tol, "{model}: moved {moved:.2}° for a +30° rotation");
+    }
+}
+
+#[test]
+fn bad_weights_files_fail_with_one_clear_line() {
+    let d = tmpdir("badweights");
+    let garbage = d.join("garbage.safetensors");
+    std::fs::write(&garbage, b"\x10\x00\x00\x00\x00\x00\x00\x00{not json at all}").unwrap();
+    let missing = d.join("missing.safetensors");
+    for f in [&garbage, &missing] {
+        let out = mountnet(&["estimate", &recording("kitti_2011_10_03_drive_0047.mcap"), "--weights", &f.display().to_string()]);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(f.file_name().unwrap().to_str().unwrap()), "no file name in: {err}");
+        assert!(!err.contains("panicked") && !err.contains("RUST_BACKTRACE"), "{err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// `mountnet train` for a few steps on the bundled drives writes weights,
+/// a JSON report and a PNG, resumes from its checkpoint, and `estimate
+/// --weights` runs what it wrote.
+#[test]
+fn training_smoke_run_writes_weights_report_and_resumes() {
+    let d = tmpdir("train");
+    let data = d.join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    for f in ["kitti_2011_10_03_drive_0047.mcap", "kitti_2011_09_26_drive_0029.mcap"] {
+        std::fs::copy(root().join("recordings").join(f), data.join(f)).unwrap();
+    }
+    let split = d.join("split.json");
+    std::fs::write(&split, r#"{"train":["kitti_2011_10_03_drive_0047"],"val":["kitti_2011_09_26_drive_0029"],"test":[]}"#).unwrap();
+    let out_w: PathBuf = d.join("m.safetensors");
+    let args = |epochs: &str, resume: bool| {
+        let mut v = vec!["train".to_string(), "--data".into(), data.display().to_string(), "--out".into(), out_w.display().to_string(), "--split".into(), split.display().to_string(), "--epochs".into(), epochs.into(), "--max-steps".into(), "2".into(), "--augment-copies".into(), "0".into(), "--batch".into(), "4".into()];
+        if resume {
+            v.push("--resume".into());
+        }
+        v
+    };
+    let a1: Vec<String> = args("1", false);
+    let out = mountnet(&a1.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("s/epoch"), "{stderr}");
+    for f in ["m.safetensors", "m.report.json", "m.curves.png", "m.ckpt/last.safetensors", "m.ckpt/state.json"] {
+        assert!(d.join(f).exists(), "{f} missing");
+    }
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("m.report.json")).unwrap()).unwrap();
+    assert_eq!(report["report"]["epochs"].as_array().unwrap().len(), 1);
+    // Resume to two epochs: one more epoch is run, the first is kept.
+    let a2: Vec<String> = args("2", true);
+    let out = mountnet(&a2.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("m.report.json")).unwrap()).unwrap();
+    let epochs = report["report"]["epochs"].as_array().unwrap();
+    assert_eq!(epochs.len(), 2);
+    assert_eq!(epochs[1]["epoch"], 2);
+    // The written weights run.
+    let y = final_yaw(&["estimate", &recording("kitti_2011_10_03_drive_0047.mcap"), "--weights", &out_w.display().to_string(), "--json"]);
+    assert!(y.is_finite());
+    std::fs::remove_dir_all(&d).ok();
+}
