@@ -58,6 +58,10 @@ struct DriveRow {
     mae: f64,
     final_abs_err_mean: f64,
     worst_final_abs_err: f64,
+    /// Rotation consistency: spread (max − min) over the K rotations of the
+    /// final estimate minus the applied rotation, degrees (0 = the estimate
+    /// turns exactly with the mounting; needs no reference).
+    rotation_spread_deg: f64,
 }
 
 #[derive(Serialize)]
@@ -161,6 +165,16 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             mae: if errs.is_empty() { f64::NAN } else { errs.iter().sum::<f64>() / errs.len() as f64 },
             final_abs_err_mean: finals.iter().sum::<f64>() / finals.len().max(1) as f64,
             worst_final_abs_err: finals.iter().copied().fold(0.0, f64::max),
+            rotation_spread_deg: {
+                let rel: Vec<f64> = drive_runs.iter().filter_map(|r| r.steps.last().and_then(|s| s.yaw_deg).map(|y| angle_diff_deg(y, r.rotation_deg))).collect();
+                match rel.first() {
+                    Some(&r0) => {
+                        let d: Vec<f64> = rel.iter().map(|r| angle_diff_deg(*r, r0)).collect();
+                        d.iter().copied().fold(f64::MIN, f64::max) - d.iter().copied().fold(f64::MAX, f64::min)
+                    }
+                    None => f64::NAN,
+                }
+            },
         });
         if !a.no_plots {
             if let Some(r) = drive_runs.first() {
@@ -209,7 +223,6 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         crate::plot::error_curve_plot(&report.error_curve, &report.estimator, &a.out.join("error_vs_time.png"))?;
     }
     eprintln!("wrote {}{}", json_path.display(), if a.no_plots { String::new() } else { format!(", {}/error_vs_time.png and {}/drives/*.png", a.out.display(), a.out.display()) });
-    let _ = angle_diff_deg;
     Ok(())
 }
 
@@ -220,7 +233,7 @@ fn fmt_opt(v: Option<f64>) -> String {
 fn print_summary_rows(name: &str, s: &Summary) {
     let at: Vec<String> = s.at.iter().map(|a| if a.n > 0 { format!("{:5.1}", a.mean) } else { "    -".into() }).collect();
     println!(
-        "{name:<10} {:>4} | {:6.2} {:6.2} | {:6.2} {:6.2} | {:6.2} {:6.2} | {} | {:>6} {:>4.0}% | {:>6} {:>4.0}%",
+        "{name:<10} {:>4} | {:6.2} {:6.2} | {:6.2} {:6.2} | {:6.2} {:6.2} | {} | {:>6} {:>4.0}% | {:>6} {:>4.0}% | {:>4.0}%",
         s.runs,
         s.raw.mae, s.raw.rmse,
         s.smoothed.mae, s.smoothed.rmse,
@@ -228,13 +241,14 @@ fn print_summary_rows(name: &str, s: &Summary) {
         at.join(" "),
         fmt_opt(s.under_4deg.median_s), s.under_4deg.fraction * 100.0,
         fmt_opt(s.under_8deg.median_s), s.under_8deg.fraction * 100.0,
+        s.coverage * 100.0,
     );
 }
 
 fn print_report(r: &Report) {
     println!("estimator {} · {} drives{} · {} rotations each · seed {}", r.estimator, r.drives, r.subset.as_ref().map(|s| format!(" ({s} subset)")).unwrap_or_default(), r.rotations, r.seed);
-    println!("{:<10} {:>4} | {:^13} | {:^13} | {:^13} | {:^23} | {:^12} | {:^12}", "", "runs", "raw", "smoothed", "smooth t>60s", "error at 5/10/20/30 s", "stay <4° med", "stay <8° med");
-    println!("{:<10} {:>4} | {:>6} {:>6} | {:>6} {:>6} | {:>6} {:>6} | {:23} | {:>12} | {:>12}", "", "", "MAE", "RMSE", "MAE", "RMSE", "MAE", "RMSE", "", "(reached)", "(reached)");
+    println!("{:<10} {:>4} | {:^13} | {:^13} | {:^13} | {:^23} | {:^12} | {:^12} | {:>5}", "", "runs", "raw", "smoothed", "smooth t>60s", "error at 5/10/20/30 s", "stay <4° med", "stay <8° med", "cover");
+    println!("{:<10} {:>4} | {:>6} {:>6} | {:>6} {:>6} | {:>6} {:>6} | {:23} | {:>12} | {:>12} | {:>5}", "", "", "MAE", "RMSE", "MAE", "RMSE", "MAE", "RMSE", "", "(reached)", "(reached)", "t>5s");
     print_summary_rows("all", &r.overall);
     for (g, s) in &r.by_group {
         print_summary_rows(g, s);
@@ -246,7 +260,7 @@ fn print_report(r: &Report) {
     );
     println!("per drive (MAE of smoothed, mean |final error|, worst |final error|):");
     for d in &r.per_drive {
-        println!("  {:<42} {:>7.1} s  MAE {:6.2}°  final {:6.2}°  worst {:6.2}°", d.drive, d.duration_s, d.mae, d.final_abs_err_mean, d.worst_final_abs_err);
+        println!("  {:<42} {:>7.1} s  MAE {:6.2}°  final {:6.2}°  worst {:6.2}°  rotation spread {:5.2}°", d.drive, d.duration_s, d.mae, d.final_abs_err_mean, d.worst_final_abs_err, d.rotation_spread_deg);
     }
     for s in &r.skipped {
         println!("skipped {s}");

@@ -22,6 +22,27 @@ pub struct ModelArgs {
     /// Smoother: auto (the estimator's own), average (the paper's Algorithm 1) or fusion.
     #[arg(long, default_value = "auto")]
     pub smoother: SmootherMode,
+    /// Fusion smoother: memory of the evidence sum, seconds of driving.
+    #[arg(long, value_name = "S")]
+    pub fusion_memory_s: Option<f64>,
+    /// Fusion smoother: re-mount threshold, degrees (180 turns re-mount detection off).
+    #[arg(long, value_name = "DEG")]
+    pub change_deg: Option<f64>,
+    /// Fusion smoother: memory of the short evidence sum for re-mount detection, seconds.
+    #[arg(long, value_name = "S")]
+    pub change_memory_s: Option<f64>,
+    /// Fusion smoother: steps the short sum must disagree before a re-mount is declared.
+    #[arg(long, value_name = "N")]
+    pub change_steps: Option<u32>,
+    /// Default model: weight of the classical estimator's evidence next to the network's (0 = network alone).
+    #[arg(long, value_name = "W", default_value_t = mountnet_model::estimator::DEFAULT_CLASSICAL_WEIGHT)]
+    pub classical_weight: f64,
+    /// Fusion smoother: evidence for the forward sign needed before the first estimate.
+    #[arg(long, value_name = "E")]
+    pub min_sign_evidence: Option<f64>,
+    /// Fusion smoother: least confidence of the short sum for a re-mount.
+    #[arg(long, value_name = "C")]
+    pub change_min_confidence: Option<f64>,
 }
 
 impl ModelArgs {
@@ -31,6 +52,13 @@ impl ModelArgs {
         cfg.estimator = if self.weights.is_some() { EstimatorKind::Mountnet } else { self.estimator };
         cfg.model = self.model;
         cfg.smoother.mode = self.smoother;
+        let sm = &mut cfg.smoother;
+        sm.memory_s = self.fusion_memory_s.unwrap_or(sm.memory_s);
+        sm.change_deg = self.change_deg.unwrap_or(sm.change_deg);
+        sm.change_memory_s = self.change_memory_s.unwrap_or(sm.change_memory_s);
+        sm.change_steps = self.change_steps.unwrap_or(sm.change_steps);
+        sm.change_min_confidence = self.change_min_confidence.unwrap_or(sm.change_min_confidence);
+        sm.min_sign_evidence = self.min_sign_evidence.unwrap_or(sm.min_sign_evidence);
         if let (Some(w), SmootherMode::Auto) = (&self.weights, self.smoother) {
             // A weights file says its own architecture: resolve `auto` from it.
             if let Ok(m) = mountnet_model::weights::Model::load(w) {
@@ -45,7 +73,7 @@ impl ModelArgs {
 
     /// Build the estimator (checks the weights once, up front).
     pub fn make(&self, cfg: &PipelineConfig) -> Result<Box<dyn Estimator>, String> {
-        mountnet_model::make_estimator_with(cfg, self.weights.as_deref())
+        mountnet_model::make_estimator_full(cfg, self.weights.as_deref(), self.classical_weight)
     }
 
     /// A short name for reports: `classical`, `mountnet/default`, `mountnet/paper` or the weights file.

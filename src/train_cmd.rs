@@ -66,6 +66,13 @@ pub struct TrainArgs {
     /// Augmented copies of each training drive.
     #[arg(long)]
     pub augment_copies: Option<usize>,
+    /// Synthetic pretraining: this many synthetic 300 s drives (vehicle-dynamics
+    /// and MEMS model, `mountnet_model::synth`) are trained on first ...
+    #[arg(long, default_value_t = 0)]
+    pub pretrain_synth: usize,
+    /// ... for this many epochs, then training continues on the real drives.
+    #[arg(long, default_value_t = 3)]
+    pub pretrain_epochs: usize,
     /// Continue from the checkpoints in the checkpoint folder.
     #[arg(long)]
     pub resume: bool,
@@ -177,11 +184,31 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         cfg.seed
     );
     let ckpt = a.checkpoints.clone().unwrap_or_else(|| a.out.with_extension("ckpt"));
+    let init = if a.pretrain_synth > 0 {
+        let scfg = mountnet_model::synth::SynthConfig::default();
+        let mut synth = Vec::new();
+        for i in 0..a.pretrain_synth {
+            let mut d = mountnet_model::synth::synth_drive(&scfg, a.seed.wrapping_mul(7919).wrapping_add(i as u64));
+            d.meta.name = format!("synth-{i}");
+            synth.extend(drive_tracks(&d, None, a.seed ^ i as u64, pcfg.preprocess, &pcfg.motion));
+        }
+        eprintln!("pretraining on {} synthetic drives ({:.2} h moving) for {} epochs", a.pretrain_synth, hours(&synth), a.pretrain_epochs);
+        let pcfg_train = TrainConfig { epochs: a.pretrain_epochs, ..cfg.clone() };
+        let (m, _) = train(&pcfg_train, &synth, &val_t, &ckpt.join("pretrain"), false, None, &mut |ev| {
+            if let Event::EpochEnd(l) = ev {
+                eprintln!("pretrain epoch {:>2}: train loss {:.4} · val loss {:.4} · val MAE {:6.2}° · {:.1} s/epoch", l.epoch, l.train_loss, l.val_loss, l.val_mae_deg, l.seconds);
+            }
+        })
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        Some(m)
+    } else {
+        None
+    };
     let pb = ProgressBar::new(0);
     pb.set_style(ProgressStyle::with_template("{spinner} epoch {prefix} [{bar:30}] {pos}/{len} steps loss {msg} ({elapsed}, eta {eta})").unwrap().progress_chars("=> "));
     let mut running = 0.0;
     let mut n = 0usize;
-    let (mut model, report) = train(&cfg, &train_t, &val_t, &ckpt, a.resume, &mut |ev| match ev {
+    let (mut model, report) = train(&cfg, &train_t, &val_t, &ckpt, a.resume, init, &mut |ev| match ev {
         Event::EpochStart { epoch, steps } => {
             pb.reset();
             pb.set_length(steps as u64);

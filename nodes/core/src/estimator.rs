@@ -12,6 +12,9 @@ pub struct Evidence {
     pub yaw_rad: Option<f64>,
     /// Evidence vector: (cos ψ, sin ψ) scaled by the weight of this output.
     pub vector: [f64; 2],
+    /// Axis evidence on the doubled angle: (cos 2ψ, sin 2ψ) scaled by its
+    /// weight (the forward axis without its sign); zero when there is none.
+    pub axis: [f64; 2],
     /// Confidence in [0, 1].
     pub confidence: f64,
 }
@@ -231,7 +234,7 @@ impl Estimator for Classical {
             Some((psi, var)) => {
                 let s0 = self.cfg.confidence_sigma_deg.to_radians();
                 let conf = 1.0 / (1.0 + var / (s0 * s0));
-                Evidence { yaw_rad: Some(psi), vector: [conf * psi.cos(), conf * psi.sin()], confidence: conf }
+                Evidence { yaw_rad: Some(psi), vector: [conf * psi.cos(), conf * psi.sin()], axis: [0.0; 2], confidence: conf }
             }
             None => Evidence::default(),
         }

@@ -248,6 +248,9 @@ pub struct Summary {
     pub under_4deg: TimeStats,
     /// Time until the error stays under 8°.
     pub under_8deg: TimeStats,
+    /// Fraction of the steps after the first 5 s that carry an estimate (an
+    /// estimator that withholds its answer scores its errors on fewer steps).
+    pub coverage: f64,
 }
 
 /// Summarise constant-rotation runs.
@@ -274,6 +277,10 @@ pub fn summarise(runs: &[&Run]) -> Summary {
         at,
         under_4deg: TimeStats::of(&t4),
         under_8deg: TimeStats::of(&t8),
+        coverage: {
+            let due = all().filter(|s| s.t_s >= 5.0).count();
+            all().filter(|s| s.t_s >= 5.0 && s.yaw_deg.is_some()).count() as f64 / due.max(1) as f64
+        },
     }
 }
 

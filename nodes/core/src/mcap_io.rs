@@ -570,6 +570,7 @@ pub const YAW_RAW_SCHEMA: &str = r#"{
     "seq": { "type": "integer", "minimum": 0, "description": "Step sequence number" },
     "yaw_rad": { "type": ["number", "null"], "description": "Yaw mounting angle, rad in (-pi, pi]; null when there is none" },
     "vector": { "type": "array", "items": { "type": ["number", "null"] }, "minItems": 2, "maxItems": 2, "description": "Evidence vector (cos, sin) scaled by its weight" },
+    "axis": { "type": "array", "items": { "type": ["number", "null"] }, "minItems": 2, "maxItems": 2, "description": "Axis evidence on the doubled angle (cos 2ψ, sin 2ψ) scaled by its weight" },
     "confidence": { "type": ["number", "null"], "description": "Confidence in [0, 1]" },
     "roll": { "type": ["number", "null"], "description": "Roll from levelling at the window's end, rad" },
     "pitch": { "type": ["number", "null"], "description": "Pitch from levelling at the window's end, rad" },

@@ -79,6 +79,11 @@ pub struct RawYaw {
     pub yaw_rad: f32,
     /// Evidence vector (cos, sin) scaled by its weight; zero when there is none.
     pub vector: [f32; 2],
+    /// Axis evidence on the doubled angle, (cos 2ψ, sin 2ψ) scaled by its
+    /// weight: says where the forward axis lies but not which way it points
+    /// (zero when the estimator gives none).
+    #[serde(default)]
+    pub axis: [f32; 2],
     /// Confidence in [0, 1].
     pub confidence: f32,
     /// Roll from levelling at the window's end, radians.

@@ -168,6 +168,7 @@ impl Stage for InferStage {
                 raw.flags |= RAW_FLAG_VALID;
                 raw.yaw_rad = y as f32;
                 raw.vector = [ev.vector[0] as f32, ev.vector[1] as f32];
+                raw.axis = [ev.axis[0] as f32, ev.axis[1] as f32];
                 raw.confidence = ev.confidence as f32;
             }
         }

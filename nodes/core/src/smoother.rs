@@ -68,6 +68,10 @@ pub struct SmootherConfig {
     pub change_min_confidence: f64,
     /// ... for this many consecutive moving steps.
     pub change_steps: u32,
+    /// Fusion: no estimate is given until the evidence for the forward
+    /// sign (the signed evidence along the axis) reaches this; 1.5 makes the
+    /// wrong sign e⁻³ ≈ 5 % as likely as the right one.
+    pub min_sign_evidence: f64,
     /// Fusion: evidence length at which the confidence is 0.5 (the model's
     /// calibration replaces it when the estimator provides one; 0 = keep).
     pub half_confidence_evidence: f64,
@@ -84,7 +88,8 @@ impl Default for SmootherConfig {
             change_deg: 30.0,
             change_min_confidence: 0.5,
             change_steps: 4,
-            half_confidence_evidence: 1.0,
+            half_confidence_evidence: 20.0,
+            min_sign_evidence: 1.5,
         }
     }
 }
@@ -99,12 +104,6 @@ impl EvidenceSum {
     fn add(&mut self, e: [f64; 2], lambda: f64) {
         self.v = [self.v[0] * lambda + e[0], self.v[1] * lambda + e[1]];
     }
-    fn len(&self) -> f64 {
-        self.v[0].hypot(self.v[1])
-    }
-    fn angle(&self) -> f64 {
-        self.v[1].atan2(self.v[0])
-    }
 }
 
 /// The smoother stage: raw yaw in, estimate out, one for one.
@@ -113,6 +112,8 @@ pub struct Smoother {
     cfg: SmootherConfig,
     long: EvidenceSum,
     short: EvidenceSum,
+    long_axis: EvidenceSum,
+    short_axis: EvidenceSum,
     disagree: u32,
     changes: u32,
     ring: [[f64; 2]; MAX_N],
@@ -128,7 +129,7 @@ impl Smoother {
     /// A fresh smoother.
     pub fn new(cfg: SmootherConfig) -> Self {
         let cfg = SmootherConfig { n: cfg.n.clamp(1, MAX_N), ..cfg };
-        Smoother { cfg, long: EvidenceSum::default(), short: EvidenceSum::default(), disagree: 0, changes: 0, ring: [[0.0; 2]; MAX_N], conf: [0.0; MAX_N], head: 0, len: 0, k: 0, yaw: f64::NAN, confidence: 0.0 }
+        Smoother { cfg, long: EvidenceSum::default(), short: EvidenceSum::default(), long_axis: EvidenceSum::default(), short_axis: EvidenceSum::default(), disagree: 0, changes: 0, ring: [[0.0; 2]; MAX_N], conf: [0.0; MAX_N], head: 0, len: 0, k: 0, yaw: f64::NAN, confidence: 0.0 }
     }
 
     /// Forget everything (alignment reset).
@@ -156,24 +157,36 @@ impl Smoother {
         len / (len + h)
     }
 
-    /// Fusion mode: add one evidence vector and return (yaw, confidence).
-    fn fuse(&mut self, e: [f64; 2]) -> (f64, f64) {
+    /// Fusion mode: add one signed and one axis evidence vector and return
+    /// (yaw, confidence), or `None` while the sign is not yet known.
+    fn fuse(&mut self, e: [f64; 2], axis: [f64; 2]) -> Option<(f64, f64)> {
         let lambda = (-0.5 / self.cfg.memory_s.max(0.5)).exp();
         let lambda_s = (-0.5 / self.cfg.change_memory_s.max(0.5)).exp();
         self.long.add(e, lambda);
         self.short.add(e, lambda_s);
-        let d = mountnet_angle_diff(self.short.angle(), self.long.angle()).abs();
-        if d > self.cfg.change_deg.to_radians() && self.fusion_confidence(self.short.len()) >= self.cfg.change_min_confidence {
+        self.long_axis.add(axis, lambda);
+        self.short_axis.add(axis, lambda_s);
+        let (long_yaw, long_k, long_sign) = combine_evidence_signed(self.long.v, self.long_axis.v);
+        let (short_yaw, short_k, short_sign) = combine_evidence_signed(self.short.v, self.short_axis.v);
+        let d = mountnet_angle_diff(short_yaw, long_yaw).abs();
+        let min_sign = self.cfg.min_sign_evidence;
+        if d > self.cfg.change_deg.to_radians() && self.fusion_confidence(short_k) >= self.cfg.change_min_confidence && short_sign >= min_sign && self.yaw.is_finite() {
             self.disagree += 1;
             if self.disagree >= self.cfg.change_steps {
                 self.long = self.short;
+                self.long_axis = self.short_axis;
                 self.disagree = 0;
                 self.changes += 1;
+                return Some((short_yaw, self.fusion_confidence(short_k)));
             }
         } else {
             self.disagree = 0;
         }
-        (self.long.angle(), self.fusion_confidence(self.long.len()))
+        if !self.yaw.is_finite() && long_sign < min_sign {
+            // Not yet: the axis may be known, but not which way is forward.
+            return None;
+        }
+        Some((long_yaw, self.fusion_confidence(long_k)))
     }
 
     fn average(&mut self, raw: &RawYaw) -> (f64, f64) {
@@ -203,14 +216,19 @@ impl Smoother {
         } else if !raw.is_moving() {
             EstimateState::Stationary
         } else if raw.is_valid() {
-            self.k += 1;
-            let (yaw, conf) = match self.cfg.mode {
-                SmootherMode::Fusion => self.fuse([raw.vector[0] as f64, raw.vector[1] as f64]),
-                SmootherMode::Average | SmootherMode::Auto => self.average(raw),
+            let fused = match self.cfg.mode {
+                SmootherMode::Fusion => self.fuse([raw.vector[0] as f64, raw.vector[1] as f64], [raw.axis[0] as f64, raw.axis[1] as f64]),
+                SmootherMode::Average | SmootherMode::Auto => Some(self.average(raw)),
             };
-            self.yaw = yaw;
-            self.confidence = conf;
-            EstimateState::Tracking
+            match fused {
+                Some((yaw, conf)) => {
+                    self.k += 1;
+                    self.yaw = yaw;
+                    self.confidence = conf;
+                    EstimateState::Tracking
+                }
+                None => EstimateState::WarmingUp,
+            }
         } else if self.k == 0 {
             EstimateState::WarmingUp
         } else {
@@ -235,6 +253,36 @@ impl Smoother {
             n: self.k,
         }
     }
+}
+
+/// Fuse a signed evidence vector `y` (von Mises natural parameter on ψ) and
+/// an axis evidence vector `z` (on 2ψ), as the classical estimator fuses its
+/// turn and straight-driving statistics: the axis ½·∠z takes its sign from
+/// ∠y, then the two angles are averaged with weights |y| and 4|z| (the
+/// concentrations on ψ). Returns (ψ, total concentration); ψ = ∠y when
+/// there is no axis evidence.
+pub fn combine_evidence(y: [f64; 2], z: [f64; 2]) -> (f64, f64) {
+    let c = combine_evidence_signed(y, z);
+    (c.0, c.1)
+}
+
+/// [`combine_evidence`] plus the evidence for the sign: y's component along
+/// the chosen axis (the log-odds of the sign against its opposite is twice
+/// it); |y| when there is no axis evidence.
+pub fn combine_evidence_signed(y: [f64; 2], z: [f64; 2]) -> (f64, f64, f64) {
+    let ky = y[0].hypot(y[1]);
+    let kz = z[0].hypot(z[1]);
+    let psi_y = y[1].atan2(y[0]);
+    if kz <= 0.0 {
+        return (psi_y, ky, ky);
+    }
+    let mut axis = 0.5 * z[1].atan2(z[0]);
+    if mountnet_angle_diff(axis, psi_y).abs() > std::f64::consts::FRAC_PI_2 {
+        axis = crate::convention::wrap_pi(axis + std::f64::consts::PI);
+    }
+    let wa = 4.0 * kz;
+    let psi = crate::convention::wrap_pi(psi_y + wa / (ky + wa) * mountnet_angle_diff(axis, psi_y));
+    (psi, ky + wa, y[0] * axis.cos() + y[1] * axis.sin())
 }
 
 fn mountnet_angle_diff(a: f64, b: f64) -> f64 {
@@ -308,8 +356,23 @@ mod tests {
     }
 
     #[test]
+    fn axis_evidence_takes_its_sign_from_the_signed_evidence() {
+        // Weak signed evidence near 150°, strong axis at 160° mod 180 (2ψ = 320°).
+        let z = [(320f64).to_radians().cos() * 50.0, (320f64).to_radians().sin() * 50.0];
+        let (psi, k) = combine_evidence([150f64.to_radians().cos(), 150f64.to_radians().sin()], z);
+        assert!((psi.to_degrees() - 160.0).abs() < 0.5, "{}", psi.to_degrees());
+        assert!(k > 200.0);
+        // The same axis with the sign evidence pointing the other way: −20°.
+        let (psi, _) = combine_evidence([(-10f64).to_radians().cos(), (-10f64).to_radians().sin()], z);
+        assert!((psi.to_degrees() + 20.0).abs() < 0.5, "{}", psi.to_degrees());
+        // No axis evidence: the signed angle alone.
+        let (psi, _) = combine_evidence([0.0, 2.0], [0.0, 0.0]);
+        assert!((psi.to_degrees() - 90.0).abs() < 1e-9);
+    }
+
+    #[test]
     fn fusion_weights_by_evidence_length() {
-        let mut s = Smoother::new(SmootherConfig { mode: SmootherMode::Fusion, ..SmootherConfig::default() });
+        let mut s = Smoother::new(SmootherConfig { mode: SmootherMode::Fusion, half_confidence_evidence: 1.0, ..SmootherConfig::default() });
         // Strong evidence at 10°, weak at 90°: the sum stays near 10°.
         let mut e = YawEstimate::default();
         for i in 0..40 {
@@ -323,7 +386,7 @@ mod tests {
 
     #[test]
     fn fusion_detects_a_remount() {
-        let mut s = Smoother::new(SmootherConfig { mode: SmootherMode::Fusion, ..SmootherConfig::default() });
+        let mut s = Smoother::new(SmootherConfig { mode: SmootherMode::Fusion, half_confidence_evidence: 1.0, ..SmootherConfig::default() });
         for _ in 0..200 {
             s.update(&ev(0.0, 0.3));
         }

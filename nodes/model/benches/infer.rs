@@ -13,7 +13,7 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use mountnet_core::pipeline::ModelKind;
 use mountnet_core::window::{CHANNELS, WINDOW_LEN};
 use mountnet_model::estimator::MountnetEstimator;
-use mountnet_model::features::{equivariant_input, paper_input, BASIS, INV_CHANNELS};
+use mountnet_model::features::{equivariant_input, paper_input, BASIS_ROWS, INV_CHANNELS};
 use mountnet_model::weights::Net;
 
 fn window(k: usize) -> [[f32; CHANNELS]; WINDOW_LEN] {
@@ -50,18 +50,18 @@ fn bench(c: &mut Criterion) {
             }
             Net::Equivariant(net) => {
                 let mut inv = vec![0.0f32; n * INV_CHANNELS * WINDOW_LEN];
-                let mut basis = vec![0.0f32; n * 2 * BASIS * WINDOW_LEN];
+                let mut basis = vec![0.0f32; n * BASIS_ROWS * WINDOW_LEN];
                 for i in 0..n {
-                    equivariant_input(&window(i), &mut inv[i * INV_CHANNELS * WINDOW_LEN..(i + 1) * INV_CHANNELS * WINDOW_LEN], &mut basis[i * 2 * BASIS * WINDOW_LEN..(i + 1) * 2 * BASIS * WINDOW_LEN]);
+                    equivariant_input(&window(i), &mut inv[i * INV_CHANNELS * WINDOW_LEN..(i + 1) * INV_CHANNELS * WINDOW_LEN], &mut basis[i * BASIS_ROWS * WINDOW_LEN..(i + 1) * BASIS_ROWS * WINDOW_LEN]);
                 }
                 let inv = Tensor::from_vec(inv, (n, INV_CHANNELS, WINDOW_LEN), &Device::Cpu).unwrap();
-                let basis = Tensor::from_vec(basis, (n, 2 * BASIS, WINDOW_LEN), &Device::Cpu).unwrap();
+                let basis = Tensor::from_vec(basis, (n, BASIS_ROWS, WINDOW_LEN), &Device::Cpu).unwrap();
                 g.bench_function("batch256", |b| b.iter(|| net.forward_t(&inv, &basis, false).unwrap()));
             }
         }
         g.finish();
         if kind == ModelKind::Default {
-            let (mut inv, mut basis) = (vec![0.0f32; INV_CHANNELS * WINDOW_LEN], vec![0.0f32; 2 * BASIS * WINDOW_LEN]);
+            let (mut inv, mut basis) = (vec![0.0f32; INV_CHANNELS * WINDOW_LEN], vec![0.0f32; BASIS_ROWS * WINDOW_LEN]);
             c.bench_function("infer/default/features", |b| b.iter(|| equivariant_input(std::hint::black_box(&w), &mut inv, &mut basis)));
         }
     }

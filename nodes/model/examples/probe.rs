@@ -29,6 +29,23 @@ fn main() {
                     n += 1;
                 }
             }
+            // Skewness cue: third moment of the forward specific force (levelled x is forward at label 0).
+            let (mut m1, mut m3, mut m2, mut nn) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+            let c = (t.label as f64).cos();
+            let sn = (t.label as f64).sin();
+            for seg in &t.segments {
+                for x in seg {
+                    let f = x[0] as f64 * c + x[1] as f64 * sn;
+                    m1 += f;
+                    m2 += f * f;
+                    m3 += f * f * f;
+                    nn += 1.0;
+                }
+            }
+            let mean = m1 / nn;
+            let var = m2 / nn - mean * mean;
+            let skew = (m3 / nn - 3.0 * mean * var - mean.powi(3)) / var.powf(1.5);
+            println!("  skew of forward force {skew:+.2}, mean {mean:+.3}");
             println!("{} label {:.1}: windows {} mean 1-cos {:.3}, total angle {:.1}°", t.name, (t.label as f64).to_degrees(), n, sum / n.max(1) as f64, tot[1].atan2(tot[0]).to_degrees());
         }
     }

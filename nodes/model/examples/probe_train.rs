@@ -25,7 +25,7 @@ fn main() {
     let _ = std::fs::remove_dir_all(&dir);
     let mut n = 0;
     let mut s = 0.0;
-    let (m, _) = train(&cfg, &tracks, &tracks, &dir, false, &mut |e| match e {
+    let (m, _) = train(&cfg, &tracks, &tracks, &dir, false, None, &mut |e| match e {
         Event::Step { loss } => {
             s += loss;
             n += 1;
@@ -43,7 +43,7 @@ fn main() {
     if let Some(w) = w {
         let v = w.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap();
         for k in 0..4 {
-            println!("head[{k}] skip: {:?}", &v[k * 24 + 16..k * 24 + 24].iter().map(|x| (x * 100.0).round() / 100.0).collect::<Vec<_>>());
+            println!("head[{k}] skip: {:?}", &v[k * 25 + 16..k * 25 + 25].iter().map(|x| (x * 100.0).round() / 100.0).collect::<Vec<_>>());
         }
     }
 }
@@ -59,7 +59,7 @@ fn hand(tracks: &[mountnet_model::dataset::Track]) {
         let dims = w.dims().to_vec();
         let mut v = vec![0.0f32; dims.iter().product()];
         // head.weight (4, 24, 1): basis 1 (R90 a_h) from skip channel 16 + 1 (ω_z).
-        v[1 * dims[1] + 16 + 1] = -1.0;
+        v[dims[1] + 16 + 1] = -1.0;
         w.set(&Tensor::from_vec(v, dims, &Device::Cpu).unwrap()).unwrap();
         let b = &data["head.bias"];
         b.set(&b.as_tensor().zeros_like().unwrap()).unwrap();
@@ -77,7 +77,7 @@ fn grad(tracks: &[mountnet_model::dataset::Track]) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let (mut xi, mut xb, mut tg) = (Vec::new(), Vec::new(), Vec::new());
     let mut inv = vec![0.0; INV_CHANNELS * 100];
-    let mut basis = vec![0.0; 2 * BASIS * 100];
+    let mut basis = vec![0.0; BASIS_ROWS * 100];
     let mut hand = [0.0f64; 2];
     for (seg, st) in tracks[0].starts().into_iter().step_by(7).take(256) {
         let mut w = tracks[0].window(seg, st);
@@ -97,7 +97,7 @@ fn grad(tracks: &[mountnet_model::dataset::Track]) {
     println!("hand-made y·u summed: {:.3} (positive = right)", hand[0]);
     let n = tg.len();
     let i = Tensor::from_vec(xi, (n, INV_CHANNELS, 100), &Device::Cpu).unwrap();
-    let b = Tensor::from_vec(xb, (n, 2 * BASIS, 100), &Device::Cpu).unwrap();
+    let b = Tensor::from_vec(xb, (n, BASIS_ROWS, 100), &Device::Cpu).unwrap();
     let t = Tensor::from_vec(tg, n, &Device::Cpu).unwrap();
     let u = Tensor::stack(&[t.cos().unwrap(), t.sin().unwrap()], 1).unwrap();
     use candle_nn::Optimizer;
@@ -115,5 +115,5 @@ fn grad(tracks: &[mountnet_model::dataset::Track]) {
     let g = loss.backward().unwrap();
     let data = m.varmap.data().lock().unwrap();
     let gw = g.get(data["head.weight"].as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
-    println!("grad head[1] skip: {:?}", &gw[24 + 16..24 + 24]);
+    println!("grad head[1] skip: {:?}", &gw[25 + 16..25 + 25]);
 }

@@ -103,18 +103,27 @@ impl PaperNet {
 pub const CLASSICAL_BASIS: usize = 1;
 /// See [`CLASSICAL_BASIS`].
 pub const CLASSICAL_FEATURE: usize = 1;
+/// The invariant feature |ω_z| that closes the axis gate in turns at initialisation.
+pub const STRAIGHT_FEATURE: usize = 8;
+
+/// log(1 + eˣ), computed stably.
+fn softplus(x: &Tensor) -> Result<Tensor> {
+    // max(x, 0) + log(1 + e^(−|x|))
+    x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?
+}
 
 /// Width of [`EquiNet`]'s hidden layers.
 pub const EQUI_WIDTH: usize = 16;
 
-/// The equivariant evidence network: inputs `inv (B, 8, 100)` and
-/// `basis (B, 8, 100)` from [`crate::features::equivariant_input`].
+/// The equivariant evidence network: inputs `inv (B, 9, 100)` and
+/// `basis (B, 10, 100)` from [`crate::features::equivariant_input`].
 ///
 /// Three Conv1d (k 7, dilations 1, 2, 4, "same" padding) with BatchNorm and
 /// ReLU over the invariant features, a global context (mean over time →
 /// dense → ReLU, added back before the third conv), and a 1×1 conv from
 /// the hidden layer and the invariant features (a skip) to four weights per
-/// time step. Output `(B, 2)`: Σ_t Σ_k w_k(t)·b_k(t) / 100.
+/// time step for the basis vectors and a gate (softplus) for the axis basis.
+/// Output `(B, 4)`: y = Σ_t Σ_k w_k(t)·b_k(t) / 100 and z = Σ_t g(t)·q(t) / 100.
 #[derive(Clone, Debug)]
 pub struct EquiNet {
     c1: ConvBnRelu,
@@ -134,7 +143,7 @@ impl EquiNet {
             c2: ConvBnRelu::new(w, w, 7, dil(2), vb.clone(), "c2")?,
             c3: ConvBnRelu::new(w, w, 7, dil(4), vb.clone(), "c3")?,
             ctx: linear(w, w, vb.pp("ctx"))?,
-            head: conv1d(w + INV_CHANNELS, BASIS, 1, Default::default(), vb.pp("head"))?,
+            head: conv1d(w + INV_CHANNELS, BASIS + 1, 1, Default::default(), vb.pp("head"))?,
         })
     }
 
@@ -148,13 +157,19 @@ impl EquiNet {
         self.head.forward(&Tensor::cat(&[&h, inv], 1)?)
     }
 
-    /// The evidence vectors `(B, 2)`.
+    /// The evidence `(B, 4)`: the signed vector y (ψ) then the axis vector z (2ψ).
     pub fn forward_t(&self, inv: &Tensor, basis: &Tensor, train: bool) -> Result<Tensor> {
-        let w = self.weights_t(inv, train)?;
+        let out = self.weights_t(inv, train)?;
+        let w = out.narrow(1, 0, BASIS)?;
+        // The axis weight is a gate ≥ 0 on each sample's scatter.
+        let g = softplus(&out.narrow(1, BASIS, 1)?)?;
         let bx = basis.narrow(1, 0, BASIS)?;
         let by = basis.narrow(1, BASIS, BASIS)?;
+        let q = basis.narrow(1, 2 * BASIS, 2)?;
         let yx = (&w * &bx)?.sum((1, 2))?;
         let yy = (&w * &by)?.sum((1, 2))?;
-        Tensor::stack(&[yx, yy], 1)? / WINDOW_LEN as f64
+        let z = q.broadcast_mul(&g)?.sum(2)?;
+        let y = Tensor::stack(&[yx, yy], 1)?;
+        Tensor::cat(&[&y, &z], 1)? / WINDOW_LEN as f64
     }
 }

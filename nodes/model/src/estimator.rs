@@ -4,19 +4,27 @@
 //! the paper's Algorithm 1 for `--model paper`).
 
 use candle_core::{Device, Tensor};
-use mountnet_core::estimator::{Estimator, Evidence};
+use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator, Evidence};
 use mountnet_core::window::{Window, CHANNELS, WINDOW_LEN};
 
-use crate::features::{equivariant_input, paper_input, BASIS, INV_CHANNELS};
+use crate::features::{equivariant_input, paper_input, BASIS_ROWS, INV_CHANNELS};
 use crate::weights::{Model, ModelError, Net};
 
-/// Typical windows whose evidence sums to 1, the smoother's half-confidence
-/// point: about 10 s of ordinary driving.
-pub const WINDOWS_PER_UNIT_EVIDENCE: f32 = 20.0;
+/// Default weight of the classical estimator's evidence next to the network's.
+pub const DEFAULT_CLASSICAL_WEIGHT: f64 = 0.3;
 
 /// A trained network as an estimator.
+///
+/// With the default (equivariant) model it is *learned plus classical*: the
+/// classical estimator runs alongside, and its current estimate, scaled by
+/// its confidence and by [`MountnetEstimator::classical_weight`], is added
+/// to the network's signed evidence every step. The classical turn
+/// statistics then settle the forward sign early (where one 5 s window
+/// knows little), and the network's axis evidence sharpens the angle.
 pub struct MountnetEstimator {
     model: Model,
+    classical: Option<Classical>,
+    classical_weight: f64,
     inv: Vec<f32>,
     basis: Vec<f32>,
     input: Vec<f32>,
@@ -24,9 +32,21 @@ pub struct MountnetEstimator {
 }
 
 impl MountnetEstimator {
-    /// Wrap a loaded model.
+    /// Wrap a loaded model (with the classical estimator alongside for the default model).
     pub fn new(model: Model) -> Self {
-        MountnetEstimator { model, inv: vec![0.0; INV_CHANNELS * WINDOW_LEN], basis: vec![0.0; 2 * BASIS * WINDOW_LEN], input: vec![0.0; CHANNELS * WINDOW_LEN], errors: 0 }
+        Self::with_classical(model, ClassicalConfig::default(), DEFAULT_CLASSICAL_WEIGHT)
+    }
+
+    /// Wrap a loaded model; `weight` scales the classical estimator's
+    /// evidence (0 = the network alone).
+    pub fn with_classical(model: Model, cfg: ClassicalConfig, weight: f64) -> Self {
+        let classical = (matches!(model.net, Net::Equivariant(_)) && weight > 0.0).then(|| Classical::new(cfg));
+        MountnetEstimator { model, classical, classical_weight: weight, inv: vec![0.0; INV_CHANNELS * WINDOW_LEN], basis: vec![0.0; BASIS_ROWS * WINDOW_LEN], input: vec![0.0; CHANNELS * WINDOW_LEN], errors: 0 }
+    }
+
+    /// Weight of the classical estimator's evidence.
+    pub fn classical_weight(&self) -> f64 {
+        self.classical_weight
     }
 
     /// The model.
@@ -40,8 +60,9 @@ impl MountnetEstimator {
     }
 
     /// The raw network output for one window: the (cos, sin) head of the
-    /// paper's model, the evidence vector of the equivariant one.
-    pub fn infer(&mut self, data: &[[f32; CHANNELS]; WINDOW_LEN]) -> Result<[f32; 2], ModelError> {
+    /// paper's model (then two zeros), the signed and the axis evidence of
+    /// the equivariant one.
+    pub fn infer(&mut self, data: &[[f32; CHANNELS]; WINDOW_LEN]) -> Result<[f32; 4], ModelError> {
         let dev = Device::Cpu;
         let v = match &self.model.net {
             Net::Paper(net) => {
@@ -52,17 +73,17 @@ impl MountnetEstimator {
             Net::Equivariant(net) => {
                 equivariant_input(data, &mut self.inv, &mut self.basis);
                 let i = Tensor::from_slice(&self.inv, (1, INV_CHANNELS, WINDOW_LEN), &dev)?;
-                let b = Tensor::from_slice(&self.basis, (1, 2 * BASIS, WINDOW_LEN), &dev)?;
+                let b = Tensor::from_slice(&self.basis, (1, BASIS_ROWS, WINDOW_LEN), &dev)?;
                 net.forward_t(&i, &b, false)?.flatten_all()?.to_vec1::<f32>()?
             }
         };
-        Ok([v[0], v[1]])
+        Ok([v[0], v[1], v.get(2).copied().unwrap_or(0.0), v.get(3).copied().unwrap_or(0.0)])
     }
 
     /// Turn a raw output into evidence.
-    pub fn evidence(&self, v: [f32; 2]) -> Evidence {
+    pub fn evidence(&self, v: [f32; 4]) -> Evidence {
         let len = v[0].hypot(v[1]);
-        if !len.is_finite() || len <= 0.0 {
+        if !len.is_finite() || len <= 0.0 || !v[2].is_finite() || !v[3].is_finite() {
             return Evidence::default();
         }
         let yaw = (v[1] as f64).atan2(v[0] as f64);
@@ -70,12 +91,16 @@ impl MountnetEstimator {
             Net::Paper(_) => {
                 // Trained towards unit length: the length is a (weak) confidence.
                 let conf = (len as f64).min(1.0);
-                Evidence { yaw_rad: Some(yaw), vector: [conf * yaw.cos(), conf * yaw.sin()], confidence: conf }
+                Evidence { yaw_rad: Some(yaw), vector: [conf * yaw.cos(), conf * yaw.sin()], axis: [0.0; 2], confidence: conf }
             }
             Net::Equivariant(_) => {
-                let unit = self.model.info.evidence_scale.max(1e-9) * WINDOWS_PER_UNIT_EVIDENCE;
-                let rel = (len / self.model.info.evidence_scale.max(1e-9)) as f64;
-                Evidence { yaw_rad: Some(yaw), vector: [(v[0] / unit) as f64, (v[1] / unit) as f64], confidence: rel / (rel + 1.0) }
+                // Natural parameters of von Mises densities (trained so): the
+                // smoother sums them. The window's own estimate and
+                // concentration fuse both, as the smoother will.
+                let y = [v[0] as f64, v[1] as f64];
+                let z = [v[2] as f64, v[3] as f64];
+                let (psi, kappa) = mountnet_core::smoother::combine_evidence(y, z);
+                Evidence { yaw_rad: Some(psi), vector: y, axis: z, confidence: kappa / (kappa + 1.0) }
             }
         }
     }
@@ -87,20 +112,32 @@ impl Estimator for MountnetEstimator {
     }
 
     fn update(&mut self, window: &Window, moving: bool) -> Evidence {
+        let classical = self.classical.as_mut().map(|c| c.update(window, moving));
         if !moving {
             // Stationary: no information; the smoother holds its estimate.
             return Evidence::default();
         }
-        match self.infer(&window.data) {
+        let mut ev = match self.infer(&window.data) {
             Ok(v) => self.evidence(v),
             Err(_) => {
                 self.errors += 1;
-                Evidence::default()
+                return Evidence::default();
             }
+        };
+        if let Some(Evidence { yaw_rad: Some(psi), confidence, .. }) = classical {
+            let w = self.classical_weight * confidence;
+            ev.vector = [ev.vector[0] + w * psi.cos(), ev.vector[1] + w * psi.sin()];
+            let (psi, kappa) = mountnet_core::smoother::combine_evidence(ev.vector, ev.axis);
+            ev.yaw_rad = Some(psi);
+            ev.confidence = kappa / (kappa + 1.0);
         }
+        ev
     }
 
     fn reset(&mut self) {
         // Windows are independent; the fused state lives in the smoother.
+        if let Some(c) = self.classical.as_mut() {
+            c.reset();
+        }
     }
 }

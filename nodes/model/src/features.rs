@@ -8,9 +8,12 @@ use mountnet_core::window::{CHANNELS, WINDOW_LEN};
 pub type WindowData = [[f32; CHANNELS]; WINDOW_LEN];
 
 /// Channels of the rotation-invariant feature input.
-pub const INV_CHANNELS: usize = 8;
+pub const INV_CHANNELS: usize = 9;
 /// Horizontal basis vectors per time step: a_h, R90·a_h, ω_h, R90·ω_h.
 pub const BASIS: usize = 4;
+/// Rows of the basis input: x components of the 4 basis vectors, their y
+/// components, then the axis basis (ã_x² − ã_y², 2·ã_x·ã_y).
+pub const BASIS_ROWS: usize = 2 * BASIS + 2;
 /// Gyro scale of the equivariant model's features (rad/s → comparable to m/s²).
 pub const GYRO_FEATURE_SCALE: f32 = 10.0;
 
@@ -42,26 +45,34 @@ pub fn paper_input(w: &WindowData, gyro_scale: f32, out: &mut [f32]) {
 
 /// The equivariant model's input.
 ///
-/// - `inv`, `[8][100]`: a_z, ω_z, |a_h|, |ω_h|, a_h·ω_h, a_h×ω_h, |Δa_h|,
-///   a_h×Δa_h (gyro scaled by [`GYRO_FEATURE_SCALE`]): unchanged by any
+/// - `inv`, `[9][100]`: a_z, ω_z, |a_h|, |ω_h|, a_h·ω_h, a_h×ω_h, |Δa_h|,
+///   a_h×Δa_h, |ω_z| (gyro scaled by [`GYRO_FEATURE_SCALE`]): unchanged by any
 ///   rotation about up;
-/// - `basis`, `[2][4][100]`: the x then y components of a_h, R90·a_h, ω_h,
-///   R90·ω_h, which turn with the mounting.
+/// - `basis`, `[10][100]`: the x then y components of a_h, R90·a_h, ω_h,
+///   R90·ω_h, which turn with the mounting, then the axis basis
+///   (ã_x² − ã_y², 2·ã_x·ã_y) of the window-centred ã_h, which turns by
+///   twice the mounting (it knows the axis, not its sign).
 ///
 /// The network weighs the basis vectors with functions of `inv` only, so
 /// its output turns exactly with the mounting.
 pub fn equivariant_input(w: &WindowData, inv: &mut [f32], basis: &mut [f32]) {
     debug_assert_eq!(inv.len(), INV_CHANNELS * WINDOW_LEN);
-    debug_assert_eq!(basis.len(), 2 * BASIS * WINDOW_LEN);
+    debug_assert_eq!(basis.len(), BASIS_ROWS * WINDOW_LEN);
     let g = GYRO_FEATURE_SCALE;
     let n = WINDOW_LEN;
+    let (mut mx, mut my) = (0.0f32, 0.0f32);
+    for x in w.iter() {
+        mx += x[0];
+        my += x[1];
+    }
+    let (mx, my) = (mx / n as f32, my / n as f32);
     for t in 0..n {
         let x = &w[t];
         let (ax, ay, az) = (x[0], x[1], x[2]);
         let (wx, wy, wz) = (x[3] * g, x[4] * g, x[5] * g);
         let p = if t > 0 { &w[t - 1] } else { x };
         let (dx, dy) = (ax - p[0], ay - p[1]);
-        let f = [az, wz, ax.hypot(ay), wx.hypot(wy), ax * wx + ay * wy, ax * wy - ay * wx, dx.hypot(dy), ax * dy - ay * dx];
+        let f = [az, wz, ax.hypot(ay), wx.hypot(wy), ax * wx + ay * wy, ax * wy - ay * wx, dx.hypot(dy), ax * dy - ay * dx, wz.abs()];
         for (c, v) in f.iter().enumerate() {
             inv[c * n + t] = *v;
         }
@@ -71,6 +82,9 @@ pub fn equivariant_input(w: &WindowData, inv: &mut [f32], basis: &mut [f32]) {
             basis[k * n + t] = bx[k];
             basis[(BASIS + k) * n + t] = by[k];
         }
+        let (cx, cy) = (ax - mx, ay - my);
+        basis[2 * BASIS * n + t] = cx * cx - cy * cy;
+        basis[(2 * BASIS + 1) * n + t] = 2.0 * cx * cy;
     }
 }
 
@@ -93,7 +107,7 @@ mod tests {
         let mut r = w;
         rotate_window(&mut r, 0.7);
         let (mut i1, mut i2) = ([0.0; INV_CHANNELS * WINDOW_LEN], [0.0; INV_CHANNELS * WINDOW_LEN]);
-        let (mut b1, mut b2) = ([0.0; 2 * BASIS * WINDOW_LEN], [0.0; 2 * BASIS * WINDOW_LEN]);
+        let (mut b1, mut b2) = ([0.0; BASIS_ROWS * WINDOW_LEN], [0.0; BASIS_ROWS * WINDOW_LEN]);
         equivariant_input(&w, &mut i1, &mut b1);
         equivariant_input(&r, &mut i2, &mut b2);
         for (a, b) in i1.iter().zip(&i2) {
@@ -104,6 +118,14 @@ mod tests {
             let (x, y) = (b1[j], b1[BASIS * WINDOW_LEN + j]);
             assert!((b2[j] - (c * x - s * y)).abs() < 1e-5);
             assert!((b2[BASIS * WINDOW_LEN + j] - (s * x + c * y)).abs() < 1e-5);
+        }
+        // The axis basis turns by twice the angle.
+        let (s2, c2) = 1.4f32.sin_cos();
+        let o = 2 * BASIS * WINDOW_LEN;
+        for t in 0..WINDOW_LEN {
+            let (x, y) = (b1[o + t], b1[o + WINDOW_LEN + t]);
+            assert!((b2[o + t] - (c2 * x - s2 * y)).abs() < 1e-4);
+            assert!((b2[o + WINDOW_LEN + t] - (s2 * x + c2 * y)).abs() < 1e-4);
         }
         // A rotation by zero changes nothing, one by 2π neither.
         let mut z = w;

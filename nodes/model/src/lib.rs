@@ -59,9 +59,18 @@ pub fn make_estimator(cfg: &PipelineConfig) -> Result<Box<dyn Estimator>, String
 
 /// [`make_estimator`] with a weights file instead of the shipped model.
 pub fn make_estimator_with(cfg: &PipelineConfig, weights: Option<&Path>) -> Result<Box<dyn Estimator>, String> {
+    make_estimator_full(cfg, weights, estimator::DEFAULT_CLASSICAL_WEIGHT)
+}
+
+/// [`make_estimator_with`] with the weight of the classical evidence next to
+/// the default model's (0 = the network alone).
+pub fn make_estimator_full(cfg: &PipelineConfig, weights: Option<&Path>, classical_weight: f64) -> Result<Box<dyn Estimator>, String> {
     match cfg.estimator {
         EstimatorKind::Classical => mountnet_core::pipeline::make_estimator(cfg),
-        EstimatorKind::Mountnet => Ok(Box::new(MountnetEstimator::new(load_model(cfg, weights).map_err(|e| e.to_string())?))),
+        EstimatorKind::Mountnet => {
+            let model = load_model(cfg, weights).map_err(|e| e.to_string())?;
+            Ok(Box::new(MountnetEstimator::with_classical(model, cfg.classical, classical_weight)))
+        }
     }
 }
 

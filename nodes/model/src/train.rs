@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::arch::Arch;
 use crate::dataset::{AugmentConfig, Track};
-use crate::features::{equivariant_input, paper_input, rotate_window, BASIS, INV_CHANNELS};
+use crate::features::{equivariant_input, paper_input, rotate_window, BASIS_ROWS, INV_CHANNELS};
 use crate::weights::{Model, ModelError, ModelInfo, Net};
 use mountnet_core::window::{CHANNELS, STEP_LEN, WINDOW_LEN};
 
@@ -202,7 +202,7 @@ fn fill_batch(b: &mut Batch, tracks: &[Track], items: &[(usize, usize, usize)], 
     *b = Batch::new();
     let s_len = if cfg.arch == Arch::Equivariant { cfg.fused.max(1) } else { 1 };
     let mut inv = vec![0.0f32; INV_CHANNELS * WINDOW_LEN];
-    let mut basis = vec![0.0f32; 2 * BASIS * WINDOW_LEN];
+    let mut basis = vec![0.0f32; BASIS_ROWS * WINDOW_LEN];
     let mut px = vec![0.0f32; CHANNELS * WINDOW_LEN];
     for &(ti, seg, start) in items {
         let t = &tracks[ti];
@@ -259,10 +259,12 @@ fn batch_loss(model: &Model, b: &Batch, cfg: &TrainConfig, train: bool) -> Resul
         Net::Equivariant(net) => {
             let s_len = cfg.fused.max(1);
             let inv = Tensor::from_slice(&b.x, (n * s_len, INV_CHANNELS, WINDOW_LEN), &dev)?;
-            let basis = Tensor::from_slice(&b.basis, (n * s_len, 2 * BASIS, WINDOW_LEN), &dev)?;
+            let basis = Tensor::from_slice(&b.basis, (n * s_len, BASIS_ROWS, WINDOW_LEN), &dev)?;
             let mask = Tensor::from_slice(&b.mask, (n, s_len, 1), &dev)?;
-            let y = net.forward_t(&inv, &basis, train)?.reshape((n, s_len, 2))?.broadcast_mul(&mask)?;
+            let y = net.forward_t(&inv, &basis, train)?.reshape((n, s_len, 4))?.broadcast_mul(&mask)?;
             let cum = y.cumsum(1)?;
+            let t2 = (&target * 2.0)?;
+            let u2 = Tensor::stack(&[t2.cos()?, t2.sin()?], 1)?;
             let mut prefixes = Vec::new();
             let mut k = 1;
             while k <= s_len {
@@ -275,15 +277,24 @@ fn batch_loss(model: &Model, b: &Batch, cfg: &TrainConfig, train: bool) -> Resul
             let mut total: Option<Tensor> = None;
             for &p in &prefixes {
                 let yp = cum.narrow(1, p - 1, 1)?.squeeze(1)?;
-                let l = von_mises_nll(&yp, &u)?;
+                let l = (von_mises_nll(&yp.narrow(1, 0, 2)?, &u)? + von_mises_nll(&yp.narrow(1, 2, 2)?, &u2)?)?;
                 total = Some(match total {
                     None => l,
                     Some(t) => (t + l)?,
                 });
             }
             let l = (total.expect("at least one prefix") / prefixes.len() as f64)?;
-            let full = cum.narrow(1, s_len - 1, 1)?.squeeze(1)?;
-            (l, angle_err(&full)?)
+            // The item's error is that of the fused estimate, as the smoother makes it.
+            let full = cum.narrow(1, s_len - 1, 1)?.squeeze(1)?.to_vec2::<f32>()?;
+            let err = full
+                .iter()
+                .zip(&b.target)
+                .map(|(v, t)| {
+                    let (psi, _) = mountnet_core::smoother::combine_evidence([v[0] as f64, v[1] as f64], [v[2] as f64, v[3] as f64]);
+                    wrap(psi as f32 - t).abs()
+                })
+                .collect();
+            (l, err)
         }
     };
     let loss = ((per_item * &weight)?.sum_all()? / (weight.sum_all()?.to_scalar::<f32>()? as f64).max(1e-9))?;
@@ -328,7 +339,7 @@ pub fn evidence_scale(model: &Model, tracks: &[Track]) -> Result<f32, ModelError
     let Net::Equivariant(net) = &model.net else { return Ok(1.0) };
     let mut lens = Vec::new();
     let mut inv = vec![0.0f32; INV_CHANNELS * WINDOW_LEN];
-    let mut basis = vec![0.0f32; 2 * BASIS * WINDOW_LEN];
+    let mut basis = vec![0.0f32; BASIS_ROWS * WINDOW_LEN];
     let (mut xi, mut xb) = (Vec::new(), Vec::new());
     for t in tracks {
         for (seg, start) in t.starts().into_iter().step_by(8) {
@@ -341,8 +352,8 @@ pub fn evidence_scale(model: &Model, tracks: &[Track]) -> Result<f32, ModelError
     for c in 0..n.div_ceil(512) {
         let (a, z) = (c * 512, ((c + 1) * 512).min(n));
         let i = Tensor::from_slice(&xi[a * INV_CHANNELS * WINDOW_LEN..z * INV_CHANNELS * WINDOW_LEN], (z - a, INV_CHANNELS, WINDOW_LEN), &Device::Cpu)?;
-        let b = Tensor::from_slice(&xb[a * 2 * BASIS * WINDOW_LEN..z * 2 * BASIS * WINDOW_LEN], (z - a, 2 * BASIS, WINDOW_LEN), &Device::Cpu)?;
-        let y = net.forward_t(&i, &b, false)?.sqr()?.sum(D::Minus1)?.sqrt()?.to_vec1::<f32>()?;
+        let b = Tensor::from_slice(&xb[a * BASIS_ROWS * WINDOW_LEN..z * BASIS_ROWS * WINDOW_LEN], (z - a, BASIS_ROWS, WINDOW_LEN), &Device::Cpu)?;
+        let y = net.forward_t(&i, &b, false)?.narrow(1, 0, 2)?.sqr()?.sum(D::Minus1)?.sqrt()?.to_vec1::<f32>()?;
         lens.extend(y);
     }
     if lens.is_empty() {
@@ -366,7 +377,9 @@ struct CheckpointState {
 /// `best.safetensors`, `state.json`); with `resume` the run continues from
 /// them (the optimiser's moments restart; batches and rotations are seeded
 /// per epoch, so the data order is the same as an uninterrupted run).
-pub fn train(cfg: &TrainConfig, train: &[Track], val: &[Track], ckpt_dir: &Path, resume: bool, on: &mut dyn FnMut(Event)) -> Result<(Model, TrainReport), ModelError> {
+/// `init` starts from given weights (fine-tuning after synthetic
+/// pretraining) instead of a seeded initialisation.
+pub fn train(cfg: &TrainConfig, train: &[Track], val: &[Track], ckpt_dir: &Path, resume: bool, init: Option<Model>, on: &mut dyn FnMut(Event)) -> Result<(Model, TrainReport), ModelError> {
     let io = |source, p: &Path| ModelError::Io { path: p.display().to_string(), source };
     std::fs::create_dir_all(ckpt_dir).map_err(|e| io(e, ckpt_dir))?;
     let info = ModelInfo { arch: cfg.arch, gyro_scale: if cfg.arch == Arch::Paper { cfg.gyro_scale } else { 1.0 }, evidence_scale: 1.0, training: serde_json::Value::Null };
@@ -380,7 +393,12 @@ pub fn train(cfg: &TrainConfig, train: &[Track], val: &[Track], ckpt_dir: &Path,
         }
         (m, st)
     } else {
-        (Model::new(info, cfg.seed)?, CheckpointState { epoch: 0, best_epoch: 0, best_val_loss: f64::INFINITY, best_val_mae_deg: f64::NAN, epochs: Vec::new(), since_best: 0 })
+        let m = match init {
+            Some(m) if m.info.arch == cfg.arch => m,
+            Some(m) => return Err(ModelError::Invalid { path: "init".into(), msg: format!("initial weights are arch {}, asked for {}", m.info.arch.name(), cfg.arch.name()) }),
+            None => Model::new(info, cfg.seed)?,
+        };
+        (m, CheckpointState { epoch: 0, best_epoch: 0, best_val_loss: f64::INFINITY, best_val_mae_deg: f64::NAN, epochs: Vec::new(), since_best: 0 })
     };
     let params = ParamsAdamW { lr: cfg.lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: cfg.weight_decay };
     let mut opt = AdamW::new(model.trainable_vars(), params)?;

@@ -61,6 +61,8 @@ pub struct ModelInfo {
 
 /// Initial weight of the classical term in the equivariant head.
 pub const CLASSICAL_INIT: f32 = 0.1;
+/// Initial weight of |ω_z| (scaled) in the axis gate.
+pub const STRAIGHT_INIT: f32 = 5.0;
 
 /// A network and its variables, ready to train or run.
 pub struct Model {
@@ -127,6 +129,9 @@ impl Model {
                 // Start from the classical estimator's lateral evidence:
                 // w(R90·a_h) = −k·ω_z (a_lat = v·ω_z), through the skip input.
                 values[crate::arch::CLASSICAL_BASIS * dims[1] + crate::arch::EQUI_WIDTH + crate::arch::CLASSICAL_FEATURE] = -CLASSICAL_INIT;
+                // The axis gate starts as the classical "driving straight"
+                // selection: closed when |ω_z| is large.
+                values[crate::features::BASIS * dims[1] + crate::arch::EQUI_WIDTH + crate::arch::STRAIGHT_FEATURE] = -STRAIGHT_INIT;
             }
             var.set(&Tensor::from_vec(values, dims, &Device::Cpu)?)?;
         }

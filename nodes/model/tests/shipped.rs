@@ -1,0 +1,76 @@
+//! The shipped weights: they load, have the documented sizes, turn exactly
+//! with the mounting, and their confidence says when a window is informative.
+
+use mountnet_core::estimator::Estimator;
+use mountnet_core::pipeline::{ModelKind, PipelineConfig};
+use mountnet_core::window::Window;
+use mountnet_model::arch::Arch;
+use mountnet_model::dataset::track_from_samples;
+use mountnet_model::estimator::MountnetEstimator;
+use mountnet_model::features::rotate_window;
+use mountnet_model::synth::{synth_drive, SynthConfig};
+
+#[test]
+fn shipped_models_load_with_their_architecture() {
+    let d = mountnet_model::shipped_model(ModelKind::Default).expect("default weights embedded");
+    assert_eq!(d.info.arch, Arch::Equivariant);
+    let p = mountnet_model::shipped_model(ModelKind::Paper).expect("paper weights embedded");
+    assert_eq!(p.info.arch, Arch::Paper);
+    assert_eq!(p.trainable_parameters(), 39_905 + 34);
+    assert_ne!(d.hash(), p.hash());
+}
+
+fn windows_of_a_synthetic_drive() -> Vec<(Window, f32)> {
+    let drive = synth_drive(&SynthConfig::default(), 42);
+    let cfg = PipelineConfig::default();
+    let t = track_from_samples("synth", 0.0, 1.0, &drive.samples, cfg.preprocess, &cfg.motion);
+    let mut out = Vec::new();
+    for (seg, data) in t.segments.iter().enumerate() {
+        for start in (0..data.len().saturating_sub(100)).step_by(10) {
+            let mut w = Window::default();
+            w.data = t.window(seg, start);
+            let mean_wz = w.data.iter().map(|x| x[5].abs()).sum::<f32>() / 100.0;
+            out.push((w, mean_wz));
+        }
+    }
+    out
+}
+
+#[test]
+fn default_model_turns_exactly_with_the_mounting() {
+    let mut est = MountnetEstimator::new(mountnet_model::shipped_model(ModelKind::Default).unwrap());
+    let mut checked = 0;
+    for (w, _) in windows_of_a_synthetic_drive().into_iter().step_by(7) {
+        let a = est.update(&w, true);
+        let mut r = w.clone();
+        rotate_window(&mut r.data, 0.9);
+        let b = est.update(&r, true);
+        let (Some(ya), Some(yb)) = (a.yaw_rad, b.yaw_rad) else { continue };
+        let moved = mountnet_core::convention::wrap_pi(yb - ya);
+        assert!((moved - 0.9).abs() < 2e-3, "moved {moved} for 0.9 rad");
+        assert!((a.confidence - b.confidence).abs() < 1e-3);
+        checked += 1;
+    }
+    assert!(checked > 20, "only {checked} windows had an estimate");
+}
+
+#[test]
+fn confidence_is_low_driving_straight_and_when_stationary_high_in_turns() {
+    let mut est = MountnetEstimator::new(mountnet_model::shipped_model(ModelKind::Default).unwrap());
+    let (mut turn, mut straight) = (Vec::new(), Vec::new());
+    for (w, wz) in windows_of_a_synthetic_drive() {
+        let e = est.update(&w, true);
+        if wz > 0.12 {
+            turn.push(e.confidence);
+        } else if wz < 0.01 {
+            straight.push(e.confidence);
+        }
+    }
+    assert!(turn.len() > 5 && straight.len() > 5, "turn {} straight {}", turn.len(), straight.len());
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    assert!(mean(&turn) > 2.0 * mean(&straight), "turn {:.3} vs straight {:.3}", mean(&turn), mean(&straight));
+    // Stationary: no evidence at all.
+    let e = est.update(&Window::default(), false);
+    assert_eq!(e.confidence, 0.0);
+    assert!(e.yaw_rad.is_none());
+}
