@@ -14,8 +14,17 @@ use common::*;
 const DRIVES: [&str; 2] = ["kitti_2011_10_03_drive_0047", "kitti_2011_09_26_drive_0029"];
 
 fn run_to_end(drive: &str, speed: f64) -> (Vec<u8>, String) {
+    run_to_end_with(drive, speed, "")
+}
+
+/// Run the pipeline on `drive` with extra config text appended (e.g. `[params]`).
+fn run_to_end_with(drive: &str, speed: f64, extra: &str) -> (Vec<u8>, String) {
     let dir = tmpdir("pipe");
     let cfg = replay_config(&dir, &root().join(format!("recordings/{drive}.mcap")), speed);
+    if !extra.is_empty() {
+        let text = std::fs::read_to_string(&cfg).unwrap() + extra;
+        std::fs::write(&cfg, text).unwrap();
+    }
     let out = Command::new(mountnet_bin()).args(["run", "--json", "--config"]).arg(&cfg).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(out.status.success(), "mountnet run failed:\n{err}");
@@ -24,7 +33,11 @@ fn run_to_end(drive: &str, speed: f64) -> (Vec<u8>, String) {
 }
 
 fn estimate(drive: &str) -> Vec<u8> {
-    let out = Command::new(mountnet_bin()).arg("estimate").arg(root().join(format!("recordings/{drive}.mcap"))).arg("--json").output().unwrap();
+    estimate_with(drive, &[])
+}
+
+fn estimate_with(drive: &str, args: &[&str]) -> Vec<u8> {
+    let out = Command::new(mountnet_bin()).arg("estimate").arg(root().join(format!("recordings/{drive}.mcap"))).arg("--json").args(args).output().unwrap();
     assert!(out.status.success());
     out.stdout
 }
@@ -40,6 +53,19 @@ fn process_pipeline_equals_in_process_estimate() {
         assert!(live == offline, "{drive}: the process pipeline differs from `mountnet estimate`\n{log}");
         assert!(log.contains("0 missing by sequence"), "{drive}: drops in an as-fast-as-possible replay:\n{log}");
     }
+}
+
+/// The same with the learned estimator: the infer node loads the built-in
+/// default model and the smooth node fuses its evidence, byte-identical to
+/// `mountnet estimate --estimator mountnet`.
+#[test]
+fn process_pipeline_equals_in_process_estimate_with_mountnet() {
+    let _lock = pipeline_lock();
+    let drive = DRIVES[0];
+    let (live, log) = run_to_end_with(drive, 0.0, "\n[params]\nestimator = \"mountnet\"\n");
+    let offline = estimate_with(drive, &["--estimator", "mountnet"]);
+    assert!(!offline.is_empty());
+    assert!(live == offline, "{drive}: the mountnet process pipeline differs from `mountnet estimate --estimator mountnet`\n{log}");
 }
 
 /// Golden files: `recordings/<drive>.golden.jsonl`, made by `scripts/regen-golden.sh`.

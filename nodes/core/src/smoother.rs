@@ -114,6 +114,9 @@ pub struct Smoother {
     short: EvidenceSum,
     long_axis: EvidenceSum,
     short_axis: EvidenceSum,
+    /// Evidence since the short sum began to disagree: what a re-mount restarts from.
+    pending: EvidenceSum,
+    pending_axis: EvidenceSum,
     disagree: u32,
     changes: u32,
     ring: [[f64; 2]; MAX_N],
@@ -129,7 +132,7 @@ impl Smoother {
     /// A fresh smoother.
     pub fn new(cfg: SmootherConfig) -> Self {
         let cfg = SmootherConfig { n: cfg.n.clamp(1, MAX_N), ..cfg };
-        Smoother { cfg, long: EvidenceSum::default(), short: EvidenceSum::default(), long_axis: EvidenceSum::default(), short_axis: EvidenceSum::default(), disagree: 0, changes: 0, ring: [[0.0; 2]; MAX_N], conf: [0.0; MAX_N], head: 0, len: 0, k: 0, yaw: f64::NAN, confidence: 0.0 }
+        Smoother { cfg, long: EvidenceSum::default(), short: EvidenceSum::default(), long_axis: EvidenceSum::default(), short_axis: EvidenceSum::default(), pending: EvidenceSum::default(), pending_axis: EvidenceSum::default(), disagree: 0, changes: 0, ring: [[0.0; 2]; MAX_N], conf: [0.0; MAX_N], head: 0, len: 0, k: 0, yaw: f64::NAN, confidence: 0.0 }
     }
 
     /// Forget everything (alignment reset).
@@ -171,13 +174,24 @@ impl Smoother {
         let d = mountnet_angle_diff(short_yaw, long_yaw).abs();
         let min_sign = self.cfg.min_sign_evidence;
         if d > self.cfg.change_deg.to_radians() && self.fusion_confidence(short_k) >= self.cfg.change_min_confidence && short_sign >= min_sign && self.yaw.is_finite() {
+            if self.disagree == 0 {
+                self.pending = EvidenceSum::default();
+                self.pending_axis = EvidenceSum::default();
+            }
             self.disagree += 1;
+            self.pending.add(e, 1.0);
+            self.pending_axis.add(axis, 1.0);
             if self.disagree >= self.cfg.change_steps {
-                self.long = self.short;
-                self.long_axis = self.short_axis;
+                // Re-mounted: restart from the evidence that disagreed, the
+                // only evidence known to be about the new mounting.
+                self.long = self.pending;
+                self.long_axis = self.pending_axis;
+                self.short = self.pending;
+                self.short_axis = self.pending_axis;
                 self.disagree = 0;
                 self.changes += 1;
-                return Some((short_yaw, self.fusion_confidence(short_k)));
+                let (yaw, k) = combine_evidence(self.long.v, self.long_axis.v);
+                return Some((yaw, self.fusion_confidence(k)));
             }
         } else {
             self.disagree = 0;

@@ -9,7 +9,7 @@
 //! `RAYON_NUM_THREADS=1 cargo bench -p mountnet-model --bench infer`.
 
 use candle_core::{Device, Tensor};
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{criterion_group, Criterion, Throughput};
 use mountnet_core::pipeline::ModelKind;
 use mountnet_core::window::{CHANNELS, WINDOW_LEN};
 use mountnet_model::estimator::MountnetEstimator;
@@ -67,5 +67,33 @@ fn bench(c: &mut Criterion) {
     }
 }
 
+/// p50 / p99 of single calls (criterion reports means and confidence
+/// intervals; the edge budget is about the tail).
+fn percentiles() {
+    for (name, kind) in [("default", ModelKind::Default), ("paper", ModelKind::Paper)] {
+        let Ok(model) = mountnet_model::shipped_model(kind) else { continue };
+        let mut est = MountnetEstimator::new(model);
+        let w = window(3);
+        for _ in 0..1000 {
+            est.infer(&w).unwrap();
+        }
+        let mut t: Vec<f64> = (0..20_000)
+            .map(|_| {
+                let t0 = std::time::Instant::now();
+                std::hint::black_box(est.infer(std::hint::black_box(&w)).unwrap());
+                t0.elapsed().as_secs_f64() * 1e6
+            })
+            .collect();
+        t.sort_by(|a, b| a.total_cmp(b));
+        let q = |p: f64| t[((t.len() as f64 * p) as usize).min(t.len() - 1)];
+        println!("infer/{name}/batch1 latency over {} calls: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs (threads: {})", t.len(), q(0.5), q(0.99), q(1.0), candle_core::utils::get_num_threads());
+    }
+}
+
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+fn main() {
+    benches();
+    percentiles();
+    Criterion::default().configure_from_args().final_summary();
+}

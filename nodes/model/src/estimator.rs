@@ -127,9 +127,10 @@ impl Estimator for MountnetEstimator {
         if let Some(Evidence { yaw_rad: Some(psi), confidence, .. }) = classical {
             let w = self.classical_weight * confidence;
             ev.vector = [ev.vector[0] + w * psi.cos(), ev.vector[1] + w * psi.sin()];
-            let (psi, kappa) = mountnet_core::smoother::combine_evidence(ev.vector, ev.axis);
+            // The window's confidence stays the network's own: how much this
+            // window says (low stationary or straight at constant speed).
+            let (psi, _) = mountnet_core::smoother::combine_evidence(ev.vector, ev.axis);
             ev.yaw_rad = Some(psi);
-            ev.confidence = kappa / (kappa + 1.0);
         }
         ev
     }

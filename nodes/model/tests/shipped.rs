@@ -20,7 +20,7 @@ fn shipped_models_load_with_their_architecture() {
     assert_ne!(d.hash(), p.hash());
 }
 
-fn windows_of_a_synthetic_drive() -> Vec<(Window, f32)> {
+fn windows_of_a_synthetic_drive() -> Vec<(Window, f32, f32)> {
     let drive = synth_drive(&SynthConfig::default(), 42);
     let cfg = PipelineConfig::default();
     let t = track_from_samples("synth", 0.0, 1.0, &drive.samples, cfg.preprocess, &cfg.motion);
@@ -30,7 +30,11 @@ fn windows_of_a_synthetic_drive() -> Vec<(Window, f32)> {
             let mut w = Window::default();
             w.data = t.window(seg, start);
             let mean_wz = w.data.iter().map(|x| x[5].abs()).sum::<f32>() / 100.0;
-            out.push((w, mean_wz));
+            // Horizontal specific force spread: ~0 at constant speed.
+            let n = 100.0;
+            let (mx, my) = (w.data.iter().map(|x| x[0]).sum::<f32>() / n, w.data.iter().map(|x| x[1]).sum::<f32>() / n);
+            let spread = (w.data.iter().map(|x| (x[0] - mx).powi(2) + (x[1] - my).powi(2)).sum::<f32>() / n).sqrt();
+            out.push((w, mean_wz, spread));
         }
     }
     out
@@ -40,7 +44,7 @@ fn windows_of_a_synthetic_drive() -> Vec<(Window, f32)> {
 fn default_model_turns_exactly_with_the_mounting() {
     let mut est = MountnetEstimator::new(mountnet_model::shipped_model(ModelKind::Default).unwrap());
     let mut checked = 0;
-    for (w, _) in windows_of_a_synthetic_drive().into_iter().step_by(7) {
+    for (w, _, _) in windows_of_a_synthetic_drive().into_iter().step_by(7) {
         let a = est.update(&w, true);
         let mut r = w.clone();
         rotate_window(&mut r.data, 0.9);
@@ -58,11 +62,11 @@ fn default_model_turns_exactly_with_the_mounting() {
 fn confidence_is_low_driving_straight_and_when_stationary_high_in_turns() {
     let mut est = MountnetEstimator::new(mountnet_model::shipped_model(ModelKind::Default).unwrap());
     let (mut turn, mut straight) = (Vec::new(), Vec::new());
-    for (w, wz) in windows_of_a_synthetic_drive() {
+    for (w, wz, spread) in windows_of_a_synthetic_drive() {
         let e = est.update(&w, true);
         if wz > 0.12 {
             turn.push(e.confidence);
-        } else if wz < 0.01 {
+        } else if wz < 0.02 && spread < 0.4 {
             straight.push(e.confidence);
         }
     }
