@@ -195,7 +195,8 @@ fn bad_inputs_give_one_line_errors() {
     let cut = write(&d, "cut.mcap", &bytes[..2000]);
     assert_clean_error(&mountnet(&["estimate", cut.to_str().unwrap()]), &["cut.mcap"]);
 
-    assert_clean_error(&mountnet(&["estimate", f.to_str().unwrap(), "--estimator", "mountnet"]), &["mountnet"]);
+    // A weights file that is not one (here an MCAP file) names the file and says why.
+    assert_clean_error(&mountnet(&["estimate", f.to_str().unwrap(), "--weights", garbage.to_str().unwrap()]), &["garbage.mcap", "not a safetensors"]);
     assert_clean_error(&mountnet(&["eval", "--data", missing.to_str().unwrap()]), &["nope.csv"]);
     std::fs::remove_dir_all(&d).ok();
 }

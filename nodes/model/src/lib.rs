@@ -13,6 +13,8 @@
 //! The shipped weights (`models/`) are embedded in the binary; see
 //! [`make_estimator`].
 
+#![warn(missing_docs)]
+
 pub mod arch;
 pub mod dataset;
 pub mod estimator;

@@ -37,6 +37,7 @@ pub struct RawYawJson {
     seq: u64,
     yaw_rad: f32,
     vector: [f32; 2],
+    axis: [f32; 2],
     confidence: f32,
     roll: f32,
     pitch: f32,
@@ -45,7 +46,7 @@ pub struct RawYawJson {
 
 impl From<&RawYaw> for RawYawJson {
     fn from(m: &RawYaw) -> Self {
-        RawYawJson { t_ns: m.t_ns, seq: m.seq, yaw_rad: m.yaw_rad, vector: m.vector, confidence: m.confidence, roll: m.roll, pitch: m.pitch, flags: m.flags }
+        RawYawJson { t_ns: m.t_ns, seq: m.seq, yaw_rad: m.yaw_rad, vector: m.vector, axis: m.axis, confidence: m.confidence, roll: m.roll, pitch: m.pitch, flags: m.flags }
     }
 }
 
