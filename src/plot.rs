@@ -103,7 +103,11 @@ pub fn drive_plot(run: &Run, path: &Path) -> anyhow::Result<()> {
 pub fn training_curves_plot(epochs: &[mountnet_model::train::EpochLog], title: &str, path: &Path) -> anyhow::Result<()> {
     prepare(path)?;
     let n = epochs.len().max(2) as f64;
-    let y_max = epochs.iter().flat_map(|e| [e.train_loss, e.val_loss]).filter(|v| v.is_finite()).fold(0.1, f64::max) * 1.1;
+    let losses: Vec<f64> = epochs.iter().flat_map(|e| [e.train_loss, e.val_loss]).filter(|v| v.is_finite()).collect();
+    let (lo, hi) = (losses.iter().copied().fold(f64::MAX, f64::min), losses.iter().copied().fold(f64::MIN, f64::max));
+    let (lo, hi) = if losses.is_empty() { (0.0, 1.0) } else { (lo, hi) };
+    let pad = ((hi - lo) * 0.1).max(1e-3);
+    let (y_min, y_max) = (lo - pad, hi + pad);
     let mae_max = epochs.iter().map(|e| e.val_mae_deg).filter(|v| v.is_finite()).fold(10.0, f64::max) * 1.1;
     let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(e, path))?;
@@ -113,10 +117,10 @@ pub fn training_curves_plot(epochs: &[mountnet_model::train::EpochLog], title: &
         .x_label_area_size(40)
         .y_label_area_size(55)
         .right_y_label_area_size(55)
-        .build_cartesian_2d(1.0..n, 0.0..y_max)
+        .build_cartesian_2d(1.0..n, y_min..y_max)
         .map_err(|e| plot_err(e, path))?
         .set_secondary_coord(1.0..n, 0.0..mae_max);
-    chart.configure_mesh().x_desc("epoch").y_desc("loss (1 − cos)").draw().map_err(|e| plot_err(e, path))?;
+    chart.configure_mesh().x_desc("epoch").y_desc("loss (von Mises NLL or 1 − cos)").draw().map_err(|e| plot_err(e, path))?;
     chart.configure_secondary_axes().y_desc("validation MAE (deg)").draw().map_err(|e| plot_err(e, path))?;
     let series = [("train loss", BLUE, 0), ("validation loss", RED, 1)];
     for (label, c, k) in series {

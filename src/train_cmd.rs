@@ -73,6 +73,9 @@ pub struct TrainArgs {
     /// ... for this many epochs, then training continues on the real drives.
     #[arg(long, default_value_t = 3)]
     pub pretrain_epochs: usize,
+    /// Only redraw `<out>.curves.png` from an existing `<out>.report.json`.
+    #[arg(long)]
+    pub plot_only: bool,
     /// Continue from the checkpoints in the checkpoint folder.
     #[arg(long)]
     pub resume: bool,
@@ -135,6 +138,9 @@ pub fn config_of(a: &TrainArgs) -> TrainConfig {
 
 /// Run the command.
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
+    if a.plot_only {
+        return replot(&a.out);
+    }
     let t_start = std::time::Instant::now();
     anyhow::ensure!(a.data.is_dir(), "{}: not a folder", a.data.display());
     let split = Split::load(&a.split).map_err(anyhow::Error::msg)?;
@@ -265,6 +271,18 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     let png = a.out.with_extension("curves.png");
     crate::plot::training_curves_plot(&report.epochs, &format!("MountNet ({}) training", cfg.arch.name()), &png)?;
     print_summary(&a.out, &report_path, &png, &report, &model.hash());
+    Ok(())
+}
+
+fn replot(out: &Path) -> anyhow::Result<()> {
+    let report_path = out.with_extension("report.json");
+    let text = std::fs::read_to_string(&report_path).with_context(|| format!("{}: cannot read", report_path.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not a training report", report_path.display()))?;
+    let epochs: Vec<mountnet_model::train::EpochLog> = serde_json::from_value(v["report"]["epochs"].clone()).with_context(|| format!("{}: no report.epochs", report_path.display()))?;
+    let arch = v["report"]["config"]["arch"].as_str().unwrap_or("?").to_string();
+    let png = out.with_extension("curves.png");
+    crate::plot::training_curves_plot(&epochs, &format!("MountNet ({arch}) training"), &png)?;
+    println!("wrote {}", png.display());
     Ok(())
 }
 
