@@ -1,7 +1,9 @@
 //! Inference speed of the shipped models.
 //!
 //! - `infer/<model>/batch1`: one window through [`MountnetEstimator::infer`]
-//!   (features + candle forward), the per-step cost in the pipeline;
+//!   (features + forward: the fast allocation-free pass for the default
+//!   model, candle for the paper's), the per-step cost in the pipeline;
+//! - `infer/default/candle_batch1`: the default model through candle;
 //! - `infer/<model>/batch256`: 256 windows in one forward (throughput);
 //! - `infer/default/features`: the feature computation alone.
 //!
@@ -34,6 +36,9 @@ fn bench(c: &mut Criterion) {
         let mut est = MountnetEstimator::new(model);
         let w = window(0);
         c.bench_function(&format!("infer/{name}/batch1"), |b| b.iter(|| est.infer(std::hint::black_box(&w)).unwrap()));
+        if kind == ModelKind::Default {
+            c.bench_function("infer/default/candle_batch1", |b| b.iter(|| est.infer_candle(std::hint::black_box(&w)).unwrap()));
+        }
 
         let n = 256;
         let model = mountnet_model::shipped_model(kind).unwrap();
@@ -77,16 +82,20 @@ fn percentiles() {
         for _ in 0..1000 {
             est.infer(&w).unwrap();
         }
-        let mut t: Vec<f64> = (0..20_000)
-            .map(|_| {
-                let t0 = std::time::Instant::now();
-                std::hint::black_box(est.infer(std::hint::black_box(&w)).unwrap());
-                t0.elapsed().as_secs_f64() * 1e6
-            })
-            .collect();
-        t.sort_by(|a, b| a.total_cmp(b));
-        let q = |p: f64| t[((t.len() as f64 * p) as usize).min(t.len() - 1)];
-        println!("infer/{name}/batch1 latency over {} calls: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs (threads: {})", t.len(), q(0.5), q(0.99), q(1.0), candle_core::utils::get_num_threads());
+        let paths: &[(&str, bool)] = if kind == ModelKind::Default { &[("batch1", false), ("candle_batch1", true)] } else { &[("batch1", false)] };
+        for &(label, candle) in paths {
+            let mut t: Vec<f64> = (0..20_000)
+                .map(|_| {
+                    let t0 = std::time::Instant::now();
+                    let r = if candle { est.infer_candle(std::hint::black_box(&w)) } else { est.infer(std::hint::black_box(&w)) };
+                    std::hint::black_box(r.unwrap());
+                    t0.elapsed().as_secs_f64() * 1e6
+                })
+                .collect();
+            t.sort_by(|a, b| a.total_cmp(b));
+            let q = |p: f64| t[((t.len() as f64 * p) as usize).min(t.len() - 1)];
+            println!("infer/{name}/{label} latency over {} calls: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs (threads: {})", t.len(), q(0.5), q(0.99), q(1.0), candle_core::utils::get_num_threads());
+        }
     }
 }
 

@@ -8,6 +8,7 @@ use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator, Evidence};
 use mountnet_core::window::{Window, CHANNELS, WINDOW_LEN};
 
 use crate::features::{equivariant_input, paper_input, BASIS_ROWS, INV_CHANNELS};
+use crate::fast::FastEquiNet;
 use crate::weights::{Model, ModelError, Net};
 
 /// Default weight of the classical estimator's evidence next to the network's.
@@ -23,6 +24,7 @@ pub const DEFAULT_CLASSICAL_WEIGHT: f64 = 0.3;
 /// knows little), and the network's axis evidence sharpens the angle.
 pub struct MountnetEstimator {
     model: Model,
+    fast: Option<FastEquiNet>,
     classical: Option<Classical>,
     classical_weight: f64,
     inv: Vec<f32>,
@@ -41,7 +43,8 @@ impl MountnetEstimator {
     /// evidence (0 = the network alone).
     pub fn with_classical(model: Model, cfg: ClassicalConfig, weight: f64) -> Self {
         let classical = (matches!(model.net, Net::Equivariant(_)) && weight > 0.0).then(|| Classical::new(cfg));
-        MountnetEstimator { model, classical, classical_weight: weight, inv: vec![0.0; INV_CHANNELS * WINDOW_LEN], basis: vec![0.0; BASIS_ROWS * WINDOW_LEN], input: vec![0.0; CHANNELS * WINDOW_LEN], errors: 0 }
+        let fast = FastEquiNet::from_model(&model).ok();
+        MountnetEstimator { model, fast, classical, classical_weight: weight, inv: vec![0.0; INV_CHANNELS * WINDOW_LEN], basis: vec![0.0; BASIS_ROWS * WINDOW_LEN], input: vec![0.0; CHANNELS * WINDOW_LEN], errors: 0 }
     }
 
     /// Weight of the classical estimator's evidence.
@@ -61,8 +64,18 @@ impl MountnetEstimator {
 
     /// The raw network output for one window: the (cos, sin) head of the
     /// paper's model (then two zeros), the signed and the axis evidence of
-    /// the equivariant one.
+    /// the equivariant one (through [`FastEquiNet`], allocation-free).
     pub fn infer(&mut self, data: &[[f32; CHANNELS]; WINDOW_LEN]) -> Result<[f32; 4], ModelError> {
+        if let Some(fast) = self.fast.as_mut() {
+            equivariant_input(data, &mut self.inv, &mut self.basis);
+            return Ok(fast.forward(&self.inv, &self.basis));
+        }
+        self.infer_candle(data)
+    }
+
+    /// [`MountnetEstimator::infer`] through the candle network (the reference
+    /// the fast path is tested against; it allocates).
+    pub fn infer_candle(&mut self, data: &[[f32; CHANNELS]; WINDOW_LEN]) -> Result<[f32; 4], ModelError> {
         let dev = Device::Cpu;
         let v = match &self.model.net {
             Net::Paper(net) => {

@@ -8,7 +8,8 @@
 //! - [`synth`]: synthetic drives (vehicle dynamics + MEMS sensor model);
 //! - [`train`]: the training loop;
 //! - [`weights`]: weights files with checked metadata;
-//! - [`estimator`]: [`estimator::MountnetEstimator`].
+//! - [`estimator`]: [`estimator::MountnetEstimator`];
+//! - [`fast`]: the allocation-free forward pass the estimator runs.
 //!
 //! The shipped weights (`models/`) are embedded in the binary; see
 //! [`make_estimator`].
@@ -18,6 +19,7 @@
 pub mod arch;
 pub mod dataset;
 pub mod estimator;
+pub mod fast;
 pub mod features;
 pub mod synth;
 pub mod train;

@@ -78,3 +78,19 @@ fn confidence_is_low_driving_straight_and_when_stationary_high_in_turns() {
     assert_eq!(e.confidence, 0.0);
     assert!(e.yaw_rad.is_none());
 }
+
+#[test]
+fn fast_forward_equals_the_candle_network() {
+    let mut est = MountnetEstimator::new(mountnet_model::shipped_model(ModelKind::Default).unwrap());
+    let mut n = 0;
+    for (w, _, _) in windows_of_a_synthetic_drive().into_iter().step_by(13) {
+        let a = est.infer(&w.data).unwrap();
+        let b = est.infer_candle(&w.data).unwrap();
+        let scale = b.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() <= 1e-4 * scale + 1e-6, "fast {a:?} vs candle {b:?}");
+        }
+        n += 1;
+    }
+    assert!(n > 20);
+}
