@@ -23,10 +23,7 @@
 //! sample (the other frame of the pair is unpaired), a damaged angle frame
 //! loses nothing; every value comes back within half a count.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use mountnet_core::mcap_io::read_drive_mcap;
 use mountnet_core::message::{ImuSample, YawEstimate};
@@ -41,44 +38,8 @@ const TEMP_C: f32 = 31.4;
 
 // ------------------------------------------------- allocation counting --
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-}
-
-fn armed() -> bool {
-    ARMED.try_with(|a| a.get()).unwrap_or(false)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if armed() {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        System.alloc(layout)
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        if armed() {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        System.alloc_zeroed(layout)
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if armed() {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        System.realloc(ptr, layout, new_size)
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        System.dealloc(ptr, layout)
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
 
 // ------------------------------------------------------------- helpers --
 
@@ -405,21 +366,21 @@ fn witmotion_decoding_allocates_nothing() {
     let mut out: Vec<ImuSample> = Vec::with_capacity(orig.len());
     let mut last_angle: Option<Frame> = None;
 
-    ALLOCS.store(0, Ordering::Relaxed);
-    ARMED.with(|a| a.set(true));
-    for (&b, &t) in st.bytes.iter().zip(&st.times) {
-        if let Some(f) = parser.push(b) {
-            if matches!(f, Frame::Angle { .. }) {
-                last_angle = Some(f);
-            }
-            if let Some(mut s) = pairer.push(&f, t) {
-                s.t_ns = jf.push(s.t_ns, s.seq);
-                out.push(s);
+    let ((), allocs, reallocs, _) = counting_alloc::count(|| {
+        for (&b, &t) in st.bytes.iter().zip(&st.times) {
+            if let Some(f) = parser.push(b) {
+                if matches!(f, Frame::Angle { .. }) {
+                    last_angle = Some(f);
+                }
+                if let Some(mut s) = pairer.push(&f, t) {
+                    s.t_ns = jf.push(s.t_ns, s.seq);
+                    out.push(s);
+                }
             }
         }
-    }
-    ARMED.with(|a| a.set(false));
-    let allocs = ALLOCS.load(Ordering::Relaxed);
+    });
+    // Reallocations count as allocations here.
+    let allocs = allocs + reallocs;
     assert_eq!(out.len(), orig.len() - 8);
     assert!(last_angle.is_some());
     assert_eq!(allocs, 0, "parse + pair + jitter filter allocated");
