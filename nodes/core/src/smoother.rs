@@ -16,6 +16,7 @@
 use nalgebra::{Rotation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
+use crate::convention::wrap_pi;
 use crate::message::{EstimateState, RawYaw, YawEstimate, RAW_FLAG_WINDOW};
 
 /// Most raw outputs averaged (the paper's N = 30, i.e. 15 s at 2 Hz).
@@ -171,7 +172,7 @@ impl Smoother {
         self.short_axis.add(axis, lambda_s);
         let (long_yaw, long_k, long_sign) = combine_evidence_signed(self.long.v, self.long_axis.v);
         let (short_yaw, short_k, short_sign) = combine_evidence_signed(self.short.v, self.short_axis.v);
-        let d = mountnet_angle_diff(short_yaw, long_yaw).abs();
+        let d = wrap_pi(short_yaw - long_yaw).abs();
         let min_sign = self.cfg.min_sign_evidence;
         if d > self.cfg.change_deg.to_radians() && self.fusion_confidence(short_k) >= self.cfg.change_min_confidence && short_sign >= min_sign && self.yaw.is_finite() {
             if self.disagree == 0 {
@@ -291,16 +292,12 @@ pub fn combine_evidence_signed(y: [f64; 2], z: [f64; 2]) -> (f64, f64, f64) {
         return (psi_y, ky, ky);
     }
     let mut axis = 0.5 * z[1].atan2(z[0]);
-    if mountnet_angle_diff(axis, psi_y).abs() > std::f64::consts::FRAC_PI_2 {
-        axis = crate::convention::wrap_pi(axis + std::f64::consts::PI);
+    if wrap_pi(axis - psi_y).abs() > std::f64::consts::FRAC_PI_2 {
+        axis = wrap_pi(axis + std::f64::consts::PI);
     }
     let wa = 4.0 * kz;
-    let psi = crate::convention::wrap_pi(psi_y + wa / (ky + wa) * mountnet_angle_diff(axis, psi_y));
+    let psi = wrap_pi(psi_y + wa / (ky + wa) * wrap_pi(axis - psi_y));
     (psi, ky + wa, y[0] * axis.cos() + y[1] * axis.sin())
-}
-
-fn mountnet_angle_diff(a: f64, b: f64) -> f64 {
-    crate::convention::wrap_pi(a - b)
 }
 
 /// The full mounting rotation sensor → vehicle (x forward, y left, z up) as
