@@ -15,6 +15,7 @@ use criterion::{criterion_group, Criterion, Throughput};
 use mountnet_core::pipeline::ModelKind;
 use mountnet_core::window::{CHANNELS, WINDOW_LEN};
 use mountnet_model::estimator::MountnetEstimator;
+use mountnet_model::fast::FastEquiNet;
 use mountnet_model::features::{equivariant_input, paper_input, BASIS_ROWS, INV_CHANNELS};
 use mountnet_model::weights::Net;
 
@@ -68,6 +69,9 @@ fn bench(c: &mut Criterion) {
         if kind == ModelKind::Default {
             let (mut inv, mut basis) = (vec![0.0f32; INV_CHANNELS * WINDOW_LEN], vec![0.0f32; BASIS_ROWS * WINDOW_LEN]);
             c.bench_function("infer/default/features", |b| b.iter(|| equivariant_input(std::hint::black_box(&w), &mut inv, &mut basis)));
+            let mut fast = FastEquiNet::from_model(&model).unwrap();
+            c.bench_function("infer/default/fast_forward", |b| b.iter(|| fast.forward(std::hint::black_box(&inv), &basis)));
+            c.bench_function("infer/default/fast_forward_baseline", |b| b.iter(|| fast.forward_baseline(std::hint::black_box(&inv), &basis)));
         }
     }
 }

@@ -1,8 +1,12 @@
 //! An allocation-free forward pass of [`crate::arch::EquiNet`] for the edge:
 //! batch norm folded into the conv weights, the dilated convolutions as
-//! direct loops over the 100 steps (the inner loop is contiguous, so the
-//! compiler vectorises it), every buffer allocated once. It computes what
+//! direct loops over zero-padded channels, summed in register tiles of 16
+//! steps (the compiler vectorises them), every buffer allocated once. It computes what
 //! the candle network computes in eval mode; a test holds the two together.
+//!
+//! On x86-64 CPUs with AVX2 and FMA (checked at run time) the same loops are
+//! compiled a second time for those instructions: 8-wide fused multiply-adds
+//! instead of the baseline target's 4-wide SSE2 multiplies and adds.
 
 use candle_core::Tensor;
 
@@ -15,6 +19,20 @@ const K: usize = 7;
 const T: usize = WINDOW_LEN;
 const W: usize = EQUI_WIDTH;
 const BN_EPS: f32 = 1e-5;
+/// Steps summed in registers at once (two AVX registers).
+const TILE: usize = 16;
+/// Output channels summed at once, so that each loaded input tile serves
+/// several: 4 with AVX2 (8 of the 16 ymm registers hold the sums), 2 with
+/// the baseline's 16 xmm registers.
+const OUT_BLOCK_AVX2: usize = 4;
+const OUT_BLOCK_BASELINE: usize = 2;
+/// Tiles that cover the window's steps.
+const T_TILES: usize = T.div_ceil(TILE);
+/// Zero padding on each side of a buffered channel: the reach of the widest
+/// tap (k 7, dilation 4), rounded up.
+const PAD: usize = 12;
+/// Length of a buffered channel: padding, the tiles, padding.
+const STRIDE: usize = PAD + T_TILES * TILE + PAD;
 
 /// A conv with its batch norm folded in, followed by ReLU.
 #[derive(Clone, Debug)]
@@ -50,27 +68,43 @@ impl FoldedConv {
         Ok(FoldedConv { w, b, c_in, dil })
     }
 
-    /// `x` is `[c_in][T]`, `out` is `[W][T]`.
-    fn forward(&self, x: &[f32], out: &mut [f32]) {
-        let pad = (K / 2 * self.dil) as isize;
-        for o in 0..W {
-            let row = &mut out[o * T..(o + 1) * T];
-            row.fill(self.b[o]);
-            for i in 0..self.c_in {
-                let xi = &x[i * T..(i + 1) * T];
-                for k in 0..K {
-                    let wv = self.w[(o * self.c_in + i) * K + k];
-                    let off = (k * self.dil) as isize - pad;
-                    let t0 = (-off).max(0) as usize;
-                    let t1 = (T as isize - off).min(T as isize) as usize;
-                    let src = &xi[(t0 as isize + off) as usize..(t1 as isize + off) as usize];
-                    for (r, s) in row[t0..t1].iter_mut().zip(src) {
-                        *r += wv * s;
+    /// `x` is `[c_in][STRIDE]` and `out` is `[W][STRIDE]`, both padded (see
+    /// [`PAD`]). Each output tile of [`TILE`] steps for `OB` channels
+    /// is summed over every input and tap in registers and stored once. `FMA` fuses the multiply-adds
+    /// (only where the CPU has FMA: elsewhere `mul_add` is a slow call).
+    #[inline(always)]
+    fn forward<const FMA: bool, const OB: usize>(&self, x: &[f32], out: &mut [f32]) {
+        let reach = K / 2 * self.dil;
+        let per_out = self.c_in * K;
+        for o0 in (0..W).step_by(OB) {
+            for tile in 0..T_TILES {
+                let mut acc = [[0.0f32; TILE]; OB];
+                for (j, a) in acc.iter_mut().enumerate() {
+                    *a = [self.b[o0 + j]; TILE];
+                }
+                let start = PAD + tile * TILE - reach;
+                for i in 0..self.c_in {
+                    let xi = &x[i * STRIDE + start..];
+                    for k in 0..K {
+                        let src: &[f32; TILE] = xi[k * self.dil..k * self.dil + TILE].try_into().expect("tile");
+                        for (j, a) in acc.iter_mut().enumerate() {
+                            let wv = self.w[(o0 + j) * per_out + i * K + k];
+                            for (a, &v) in a.iter_mut().zip(src) {
+                                *a = madd::<FMA>(wv, v, *a);
+                            }
+                        }
+                    }
+                }
+                for (j, a) in acc.iter().enumerate() {
+                    let dst = &mut out[(o0 + j) * STRIDE + PAD + tile * TILE..][..TILE];
+                    for (d, &v) in dst.iter_mut().zip(a) {
+                        *d = v.max(0.0);
                     }
                 }
             }
-            for r in row.iter_mut() {
-                *r = r.max(0.0);
+            // The steps past the window's end are the next layer's padding.
+            for j in 0..OB {
+                out[(o0 + j) * STRIDE + PAD + T..(o0 + j + 1) * STRIDE].fill(0.0);
             }
         }
     }
@@ -86,6 +120,8 @@ pub struct FastEquiNet {
     ctx_b: Vec<f32>,
     head_w: Vec<f32>,
     head_b: Vec<f32>,
+    /// The padded input and activations, `[channels][STRIDE]`; their padding stays zero.
+    x: Vec<f32>,
     h1: Vec<f32>,
     h2: Vec<f32>,
     h3: Vec<f32>,
@@ -105,29 +141,54 @@ impl FastEquiNet {
             ctx_b: values(model, "ctx.bias")?,
             head_w: values(model, "head.weight")?,
             head_b: values(model, "head.bias")?,
-            h1: vec![0.0; W * T],
-            h2: vec![0.0; W * T],
-            h3: vec![0.0; W * T],
+            x: vec![0.0; INV_CHANNELS * STRIDE],
+            h1: vec![0.0; W * STRIDE],
+            h2: vec![0.0; W * STRIDE],
+            h3: vec![0.0; W * STRIDE],
         })
     }
 
     /// One window: `inv` `[9][100]`, `basis` `[10][100]` (from
     /// [`crate::features::equivariant_input`]) → `[y_x, y_y, z_x, z_y]`.
     pub fn forward(&mut self, inv: &[f32], basis: &[f32]) -> [f32; 4] {
-        self.c1.forward(inv, &mut self.h1);
-        self.c2.forward(&self.h1, &mut self.h2);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has the features the function is compiled for.
+            return unsafe { self.forward_avx2_fma(inv, basis) };
+        }
+        self.forward_impl::<false, OUT_BLOCK_BASELINE>(inv, basis)
+    }
+
+    /// [`Self::forward`] without the run-time dispatch: the baseline target's instructions.
+    pub fn forward_baseline(&mut self, inv: &[f32], basis: &[f32]) -> [f32; 4] {
+        self.forward_impl::<false, OUT_BLOCK_BASELINE>(inv, basis)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn forward_avx2_fma(&mut self, inv: &[f32], basis: &[f32]) -> [f32; 4] {
+        self.forward_impl::<true, OUT_BLOCK_AVX2>(inv, basis)
+    }
+
+    #[inline(always)]
+    fn forward_impl<const FMA: bool, const OB: usize>(&mut self, inv: &[f32], basis: &[f32]) -> [f32; 4] {
+        for (c, src) in inv.chunks_exact(T).enumerate() {
+            self.x[c * STRIDE + PAD..c * STRIDE + PAD + T].copy_from_slice(src);
+        }
+        self.c1.forward::<FMA, OB>(&self.x, &mut self.h1);
+        self.c2.forward::<FMA, OB>(&self.h1, &mut self.h2);
         // Global context: mean over time → dense → ReLU, added to every step.
         let mut mean = [0.0f32; W];
         for (c, m) in mean.iter_mut().enumerate() {
-            *m = self.h2[c * T..(c + 1) * T].iter().sum::<f32>() / T as f32;
+            *m = self.h2[c * STRIDE + PAD..c * STRIDE + PAD + T].iter().sum::<f32>() / T as f32;
         }
         for o in 0..W {
             let g = (self.ctx_b[o] + (0..W).map(|i| self.ctx_w[o * W + i] * mean[i]).sum::<f32>()).max(0.0);
-            for v in &mut self.h2[o * T..(o + 1) * T] {
+            for v in &mut self.h2[o * STRIDE + PAD..o * STRIDE + PAD + T] {
                 *v += g;
             }
         }
-        self.c3.forward(&self.h2, &mut self.h3);
+        self.c3.forward::<FMA, OB>(&self.h2, &mut self.h3);
         // Head: 1×1 conv over [h3; inv] → 4 basis weights and the axis gate.
         let cin = W + INV_CHANNELS;
         let mut out = [0.0f32; 4];
@@ -136,9 +197,9 @@ impl FastEquiNet {
             wt.fill(self.head_b[j]);
             for c in 0..cin {
                 let wv = self.head_w[j * cin + c];
-                let src = if c < W { &self.h3[c * T..(c + 1) * T] } else { &inv[(c - W) * T..(c - W + 1) * T] };
+                let src = if c < W { &self.h3[c * STRIDE + PAD..c * STRIDE + PAD + T] } else { &inv[(c - W) * T..(c - W + 1) * T] };
                 for (r, s) in wt.iter_mut().zip(src) {
-                    *r += wv * s;
+                    *r = madd::<FMA>(wv, *s, *r);
                 }
             }
             if j < BASIS {
@@ -158,5 +219,15 @@ impl FastEquiNet {
             }
         }
         out.map(|v| v / T as f32)
+    }
+}
+
+/// `a·b + c`, fused where `FMA` says the CPU can.
+#[inline(always)]
+fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FMA {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
     }
 }

@@ -7,7 +7,9 @@ use mountnet_core::window::Window;
 use mountnet_model::arch::Arch;
 use mountnet_model::dataset::track_from_samples;
 use mountnet_model::estimator::MountnetEstimator;
-use mountnet_model::features::rotate_window;
+use mountnet_core::window::WINDOW_LEN;
+use mountnet_model::fast::FastEquiNet;
+use mountnet_model::features::{equivariant_input, rotate_window, BASIS_ROWS, INV_CHANNELS};
 use mountnet_model::synth::{synth_drive, SynthConfig};
 
 #[test]
@@ -93,4 +95,19 @@ fn fast_forward_equals_the_candle_network() {
         n += 1;
     }
     assert!(n > 20);
+}
+
+#[test]
+fn fast_forward_is_the_same_with_and_without_avx2_fma() {
+    let model = mountnet_model::shipped_model(ModelKind::Default).unwrap();
+    let mut fast = FastEquiNet::from_model(&model).unwrap();
+    let (mut inv, mut basis) = (vec![0.0f32; INV_CHANNELS * WINDOW_LEN], vec![0.0f32; BASIS_ROWS * WINDOW_LEN]);
+    for (w, _, _) in windows_of_a_synthetic_drive().into_iter().step_by(17) {
+        equivariant_input(&w.data, &mut inv, &mut basis);
+        let (a, b) = (fast.forward(&inv, &basis), fast.forward_baseline(&inv, &basis));
+        let scale = b.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() <= 1e-5 * scale + 1e-7, "dispatched {a:?} vs baseline {b:?}");
+        }
+    }
 }
