@@ -43,6 +43,15 @@ pub struct ModelArgs {
     /// Fusion smoother: least confidence of the short sum for a re-mount.
     #[arg(long, value_name = "C")]
     pub change_min_confidence: Option<f64>,
+    /// Classical: vertical-curvature evidence, correlation length of its 0.5 s steps (scales its variance; 0 = off, the default).
+    #[arg(long, value_name = "K")]
+    pub vertical_variance_scale: Option<f64>,
+    /// Classical: vertical-curvature evidence, high-pass box length, seconds (≤ 12.8).
+    #[arg(long, value_name = "S")]
+    pub vertical_highpass_s: Option<f64>,
+    /// Classical: vertical-curvature evidence, low-pass box length, seconds (≤ 3.2).
+    #[arg(long, value_name = "S")]
+    pub vertical_lowpass_s: Option<f64>,
 }
 
 impl ModelArgs {
@@ -59,6 +68,10 @@ impl ModelArgs {
         sm.change_steps = self.change_steps.unwrap_or(sm.change_steps);
         sm.change_min_confidence = self.change_min_confidence.unwrap_or(sm.change_min_confidence);
         sm.min_sign_evidence = self.min_sign_evidence.unwrap_or(sm.min_sign_evidence);
+        let cl = &mut cfg.classical;
+        cl.vertical_variance_scale = self.vertical_variance_scale.unwrap_or(cl.vertical_variance_scale);
+        cl.vertical_highpass_s = self.vertical_highpass_s.unwrap_or(cl.vertical_highpass_s);
+        cl.vertical_lowpass_s = self.vertical_lowpass_s.unwrap_or(cl.vertical_lowpass_s);
         if let (Some(w), SmootherMode::Auto) = (&self.weights, self.smoother) {
             // A weights file says its own architecture: resolve `auto` from it.
             if let Ok(m) = mountnet_model::weights::Model::load(w) {

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::convention::wrap_pi;
-use crate::window::Window;
+use crate::window::{Window, WINDOW_LEN};
 
 /// What an estimator says after one window.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -52,6 +52,17 @@ pub struct ClassicalConfig {
     pub change_deg: f64,
     /// ... for this many consecutive steps.
     pub change_steps: u32,
+    /// Vertical-curvature evidence: the band-pass applied to a_z and the
+    /// horizontal rates before they are correlated, length of the high-pass
+    /// box, seconds (at most 12.8).
+    pub vertical_highpass_s: f64,
+    /// ... and length of the low-pass box, seconds (at most 3.2).
+    pub vertical_lowpass_s: f64,
+    /// Correlation length of the vertical evidence of successive 0.5 s steps,
+    /// in steps (scales its variance); 0, the default, turns the vertical
+    /// evidence off (on the training and validation drives it did not
+    /// improve the eval; see the README).
+    pub vertical_variance_scale: f64,
 }
 
 impl Default for ClassicalConfig {
@@ -65,6 +76,9 @@ impl Default for ClassicalConfig {
             change_memory_s: 60.0,
             change_deg: 20.0,
             change_steps: 20,
+            vertical_highpass_s: 10.0,
+            vertical_lowpass_s: 0.5,
+            vertical_variance_scale: 0.0,
         }
     }
 }
@@ -80,15 +94,29 @@ struct Stats {
     n_s: f64,
     s1: [f64; 2],
     s2: [f64; 3],
+    /// Σ a_z ω_h over the band-passed signals (points to the vehicle's right).
+    v: [f64; 2],
+    /// Σ b bᵀ (xx, xy, yy) over the steps' vertical evidence b, for its variance.
+    vm: [f64; 3],
 }
 
 impl Stats {
-    fn add(&mut self, fresh: &[[f32; 6]], memory_s: f64, straight: f64) {
+    /// Add the fresh samples of a window and their band-passed (a_z, ω_x, ω_y).
+    fn add(&mut self, fresh: &[[f32; 6]], band: &[[f64; 3]], memory_s: f64, straight: f64) {
         let lambda = (-(fresh.len() as f64 * 0.05) / memory_s).exp();
-        for v in self.c.iter_mut().chain(self.m.iter_mut()).chain(self.s1.iter_mut()).chain(self.s2.iter_mut()) {
+        for v in self.c.iter_mut().chain(&mut self.m).chain(&mut self.s1).chain(&mut self.s2).chain(&mut self.v).chain(&mut self.vm) {
             *v *= lambda;
         }
         self.n_s *= lambda;
+        // The step's vertical evidence, and its outer product: the
+        // band-passed signals are correlated over seconds, so the variance is
+        // estimated from the scatter of whole steps, not of samples.
+        let b = band.iter().fold([0.0; 2], |[x, y], &[az, wx, wy]| [x + az * wx, y + az * wy]);
+        self.v[0] += b[0];
+        self.v[1] += b[1];
+        self.vm[0] += b[0] * b[0];
+        self.vm[1] += b[0] * b[1];
+        self.vm[2] += b[1] * b[1];
         for s in fresh {
             let (ax, ay, wz) = (s[0] as f64, s[1] as f64, s[5] as f64);
             self.c[0] += ax * wz;
@@ -109,18 +137,33 @@ impl Stats {
     }
 
     /// The turn estimate: forward angle and its variance (rad²).
+    ///
+    /// Σ a_h ω_z points to the vehicle's left (a_lat = v·ω_z), so forward is
+    /// that direction turned by −90°.
     fn turn_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
-        let [cx, cy] = self.c;
-        let n2 = cx * cx + cy * cy;
-        if n2 <= 0.0 {
+        direction_estimate(self.c, self.m, cfg.correlation_samples).map(|(lat, var)| (wrap_pi(lat - std::f64::consts::FRAC_PI_2), var))
+    }
+
+    /// The vertical-curvature estimate: forward angle and its variance (rad²).
+    ///
+    /// Over crests and dips the body pitches with the road: a_z = v·q, with q
+    /// the nose-up pitch rate, which is the rate about the vehicle's right
+    /// axis. So Σ a_z ω_h points to the right, and forward is that direction
+    /// turned by +90°. This settles the sign on straight roads without turns.
+    fn vertical_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
+        if cfg.vertical_variance_scale <= 0.0 {
             return None;
         }
-        let lat = cy.atan2(cx);
-        // Unit vector perpendicular to the lateral direction.
-        let (px, py) = (-cy / n2.sqrt(), cx / n2.sqrt());
-        let var_perp = self.m[0] * px * px + 2.0 * self.m[1] * px * py + self.m[2] * py * py;
-        let var = cfg.correlation_samples * var_perp / n2;
-        Some((wrap_pi(lat - std::f64::consts::FRAC_PI_2), var))
+        direction_estimate(self.v, self.vm, cfg.vertical_variance_scale).map(|(right, var)| (wrap_pi(right + std::f64::consts::FRAC_PI_2), var))
+    }
+
+    /// The signed estimate from turns and vertical curvature, fused by their
+    /// variances: forward angle and variance (rad²).
+    fn signed_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
+        match (self.turn_estimate(cfg), self.vertical_estimate(cfg)) {
+            (Some(t), Some(v)) => Some(fuse(t, v)),
+            (t, v) => t.or(v),
+        }
     }
 
     /// The straight-driving axis (mod π) and its variance (rad²).
@@ -147,17 +190,105 @@ impl Stats {
 
     /// The fused estimate: angle and variance (rad²).
     fn estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
-        let (psi_t, var_t) = self.turn_estimate(cfg)?;
+        let (psi_t, var_t) = self.signed_estimate(cfg)?;
         if var_t.sqrt() > cfg.min_turn_sigma_deg.to_radians() {
             return None;
         }
         let Some((axis, var_a)) = self.axis_estimate(cfg) else { return Some((psi_t, var_t)) };
-        // Resolve the axis' sign with the turn estimate.
+        // Resolve the axis' sign with the signed estimate.
         let cand = if wrap_pi(axis - psi_t).abs() <= std::f64::consts::FRAC_PI_2 { axis } else { wrap_pi(axis + std::f64::consts::PI) };
-        let (wt, wa) = (1.0 / var_t.max(1e-12), 1.0 / var_a.max(1e-12));
-        let psi = wrap_pi(psi_t + wa / (wt + wa) * wrap_pi(cand - psi_t));
-        Some((psi, 1.0 / (wt + wa)))
+        Some(fuse((psi_t, var_t), (cand, var_a)))
     }
+}
+
+/// The direction of a sum of horizontal vectors `c` and the variance of that
+/// angle (rad²) from the sum of their outer products `m`, for terms that are
+/// correlated over `correlation` terms.
+fn direction_estimate(c: [f64; 2], m: [f64; 3], correlation: f64) -> Option<(f64, f64)> {
+    let [cx, cy] = c;
+    let n2 = cx * cx + cy * cy;
+    if n2 <= 0.0 {
+        return None;
+    }
+    // Unit vector perpendicular to the direction.
+    let (px, py) = (-cy / n2.sqrt(), cx / n2.sqrt());
+    let var_perp = m[0] * px * px + 2.0 * m[1] * px * py + m[2] * py * py;
+    Some((cy.atan2(cx), correlation * var_perp / n2))
+}
+
+/// Inverse-variance fusion of two angle estimates (angle, variance in rad²).
+fn fuse((a, var_a): (f64, f64), (b, var_b): (f64, f64)) -> (f64, f64) {
+    let (wa, wb) = (1.0 / var_a.max(1e-12), 1.0 / var_b.max(1e-12));
+    (wrap_pi(a + wb / (wa + wb) * wrap_pi(b - a)), 1.0 / (wa + wb))
+}
+
+/// Longest high-pass box of the vertical evidence, samples (12.8 s at 20 Hz).
+const BAND_RING: usize = 256;
+/// Longest low-pass box of the vertical evidence, samples (3.2 s at 20 Hz).
+const LOW_RING: usize = 64;
+
+/// The causal band-pass for the vertical-curvature evidence, on a_z, ω_x
+/// and ω_y at 20 Hz: a high-pass that subtracts the mean of an H-sample box
+/// from the box's middle sample, then an L-sample moving average. Box
+/// filters have the gain of the centred (zero-phase) filters; the price is a
+/// delay of H/2 + L/2 samples. Allocation-free.
+#[derive(Clone, Debug)]
+struct BandPass {
+    ring: [[f64; 3]; BAND_RING],
+    low: [[f64; 3]; LOW_RING],
+    /// Samples pushed and high-passed outputs made in this segment.
+    pushed: usize,
+    made: usize,
+    /// Segment of the last sample; a new segment restarts the filter.
+    segment: Option<u32>,
+}
+
+impl Default for BandPass {
+    fn default() -> Self {
+        BandPass { ring: [[0.0; 3]; BAND_RING], low: [[0.0; 3]; LOW_RING], pushed: 0, made: 0, segment: None }
+    }
+}
+
+impl BandPass {
+    /// Filter the window's fresh samples into `out`; returns how many outputs
+    /// there are (none until the boxes have filled in a segment).
+    fn run(&mut self, w: &Window, cfg: &ClassicalConfig, out: &mut [[f64; 3]; WINDOW_LEN]) -> usize {
+        let h = ((cfg.vertical_highpass_s * 20.0).round() as usize).clamp(2, BAND_RING) & !1;
+        let l = ((cfg.vertical_lowpass_s * 20.0).round() as usize).clamp(1, LOW_RING);
+        if self.segment != Some(w.segment) {
+            *self = BandPass { segment: Some(w.segment), ..BandPass::default() };
+        }
+        let mut n = 0;
+        for s in w.fresh() {
+            self.ring[self.pushed % BAND_RING] = [s[2] as f64, s[3] as f64, s[4] as f64];
+            self.pushed += 1;
+            if self.pushed < h {
+                continue;
+            }
+            let mean = box_mean(&self.ring, self.pushed, h);
+            let mid = self.ring[(self.pushed - 1 - h / 2) % BAND_RING];
+            self.low[self.made % LOW_RING] = [0, 1, 2].map(|c| mid[c] - mean[c]);
+            self.made += 1;
+            if self.made < l {
+                continue;
+            }
+            let lp = box_mean(&self.low, self.made, l);
+            out[n] = lp;
+            n += 1;
+        }
+        n
+    }
+}
+
+/// Mean of the `len` entries of a ring buffer that end before index `end`.
+fn box_mean<const N: usize>(ring: &[[f64; 3]; N], end: usize, len: usize) -> [f64; 3] {
+    let mut m = [0.0; 3];
+    for v in (end - len..end).map(|i| ring[i % N]) {
+        for (m, v) in m.iter_mut().zip(v) {
+            *m += v / len as f64;
+        }
+    }
+    m
 }
 
 /// The classical estimator.
@@ -165,9 +296,13 @@ impl Stats {
 /// - Lateral axis: in a turn the horizontal specific force has a lateral
 ///   part a_lat = v·ω_z with v > 0, so Σ a_h·ω_z points to the vehicle's
 ///   left; forward is that direction turned by −90°.
+/// - Vertical curvature: over crests and dips a_z = v·q (q the nose-up pitch
+///   rate), so Σ a_z·ω_h (band-passed) points to the vehicle's right. This is
+///   the same physics in the vertical plane, and it gives the sign on straight
+///   roads.
 /// - Forward axis: the principal direction of horizontal acceleration while
-///   driving straight (an axis, its sign taken from the turn evidence).
-/// - Both are accumulated over time with exponential forgetting and fused
+///   driving straight (an axis, its sign taken from the two signed estimates).
+/// - All are accumulated over time with exponential forgetting and fused
 ///   with weights from their approximate angular variances.
 /// - Re-mount: a second set of statistics with a short memory runs alongside;
 ///   when it disagrees with the long-term estimate by more than
@@ -178,6 +313,8 @@ pub struct Classical {
     cfg: ClassicalConfig,
     long: Stats,
     short: Stats,
+    band: BandPass,
+    band_out: [[f64; 3]; WINDOW_LEN],
     disagree: u32,
     changes: u32,
 }
@@ -185,7 +322,7 @@ pub struct Classical {
 impl Classical {
     /// A fresh estimator.
     pub fn new(cfg: ClassicalConfig) -> Self {
-        Classical { cfg, long: Stats::default(), short: Stats::default(), disagree: 0, changes: 0 }
+        Classical { cfg, long: Stats::default(), short: Stats::default(), band: BandPass::default(), band_out: [[0.0; 3]; WINDOW_LEN], disagree: 0, changes: 0 }
     }
 
     /// The fused long-term estimate: angle and variance (rad²).
@@ -224,10 +361,12 @@ impl Estimator for Classical {
     }
 
     fn update(&mut self, window: &Window, moving: bool) -> Evidence {
+        // The band-pass runs on every sample, so that its state stays continuous.
+        let n = if self.cfg.vertical_variance_scale > 0.0 { self.band.run(window, &self.cfg, &mut self.band_out) } else { 0 };
         if moving {
-            let fresh = window.fresh();
-            self.long.add(fresh, self.cfg.memory_s, self.cfg.straight_rad_s);
-            self.short.add(fresh, self.cfg.change_memory_s, self.cfg.straight_rad_s);
+            let (fresh, band) = (window.fresh(), &self.band_out[..n]);
+            self.long.add(fresh, band, self.cfg.memory_s, self.cfg.straight_rad_s);
+            self.short.add(fresh, band, self.cfg.change_memory_s, self.cfg.straight_rad_s);
             self.check_change();
         }
         match self.estimate() {
