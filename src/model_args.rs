@@ -52,6 +52,9 @@ pub struct ModelArgs {
     /// Classical: vertical-curvature evidence, low-pass box length, seconds (≤ 3.2).
     #[arg(long, value_name = "S")]
     pub vertical_lowpass_s: Option<f64>,
+    /// Classical: without turn evidence, least vote of the vertical evidence for the axis' sign.
+    #[arg(long, value_name = "Z")]
+    pub vertical_min_vote: Option<f64>,
 }
 
 impl ModelArgs {
@@ -72,6 +75,7 @@ impl ModelArgs {
         cl.vertical_variance_scale = self.vertical_variance_scale.unwrap_or(cl.vertical_variance_scale);
         cl.vertical_highpass_s = self.vertical_highpass_s.unwrap_or(cl.vertical_highpass_s);
         cl.vertical_lowpass_s = self.vertical_lowpass_s.unwrap_or(cl.vertical_lowpass_s);
+        cl.vertical_min_vote = self.vertical_min_vote.unwrap_or(cl.vertical_min_vote);
         if let (Some(w), SmootherMode::Auto) = (&self.weights, self.smoother) {
             // A weights file says its own architecture: resolve `auto` from it.
             if let Ok(m) = mountnet_model::weights::Model::load(w) {

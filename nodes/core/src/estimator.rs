@@ -63,6 +63,9 @@ pub struct ClassicalConfig {
     /// evidence off (on the training and validation drives it did not
     /// improve the eval; see the README).
     pub vertical_variance_scale: f64,
+    /// Without turn evidence, the axis is given a sign only when the vertical
+    /// evidence's vote (its component along the axis over its σ) exceeds this.
+    pub vertical_min_vote: f64,
 }
 
 impl Default for ClassicalConfig {
@@ -79,6 +82,7 @@ impl Default for ClassicalConfig {
             vertical_highpass_s: 10.0,
             vertical_lowpass_s: 0.5,
             vertical_variance_scale: 0.0,
+            vertical_min_vote: 3.0,
         }
     }
 }
@@ -157,15 +161,6 @@ impl Stats {
         direction_estimate(self.v, self.vm, cfg.vertical_variance_scale).map(|(right, var)| (wrap_pi(right + std::f64::consts::FRAC_PI_2), var))
     }
 
-    /// The signed estimate from turns and vertical curvature, fused by their
-    /// variances: forward angle and variance (rad²).
-    fn signed_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
-        match (self.turn_estimate(cfg), self.vertical_estimate(cfg)) {
-            (Some(t), Some(v)) => Some(fuse(t, v)),
-            (t, v) => t.or(v),
-        }
-    }
-
     /// The straight-driving axis (mod π) and its variance (rad²).
     fn axis_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
         if self.n_s < 20.0 {
@@ -189,15 +184,25 @@ impl Stats {
     }
 
     /// The fused estimate: angle and variance (rad²).
+    ///
+    /// The turn estimate gives a signed direction; the straight-driving axis
+    /// an unsigned one. The axis takes its sign from a vote of the signed
+    /// estimates (turns and vertical curvature), each weighted by its
+    /// component along the axis over its σ.
     fn estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
-        let (psi_t, var_t) = self.signed_estimate(cfg)?;
-        if var_t.sqrt() > cfg.min_turn_sigma_deg.to_radians() {
+        let turn = self.turn_estimate(cfg).filter(|(_, var)| var.sqrt() <= cfg.min_turn_sigma_deg.to_radians());
+        let vertical = self.vertical_estimate(cfg);
+        let Some((axis, var_a)) = self.axis_estimate(cfg) else { return turn };
+        let vote = |e: Option<(f64, f64)>| e.map_or(0.0, |(psi, var)| wrap_pi(psi - axis).cos() / var.sqrt().max(1e-6));
+        let z = vote(turn) + vote(vertical);
+        if turn.is_none() && z.abs() < cfg.vertical_min_vote {
             return None;
         }
-        let Some((axis, var_a)) = self.axis_estimate(cfg) else { return Some((psi_t, var_t)) };
-        // Resolve the axis' sign with the signed estimate.
-        let cand = if wrap_pi(axis - psi_t).abs() <= std::f64::consts::FRAC_PI_2 { axis } else { wrap_pi(axis + std::f64::consts::PI) };
-        Some(fuse((psi_t, var_t), (cand, var_a)))
+        let cand = if z >= 0.0 { axis } else { wrap_pi(axis + std::f64::consts::PI) };
+        // The signed estimates that agree with the chosen sign sharpen the
+        // axis; one that the vote overruled is no use.
+        let agrees = |e: &(f64, f64)| wrap_pi(e.0 - cand).abs() <= std::f64::consts::FRAC_PI_2;
+        Some([turn, vertical].into_iter().flatten().filter(agrees).fold((cand, var_a), fuse))
     }
 }
 
