@@ -88,6 +88,14 @@ impl ModelArgs {
         cfg
     }
 
+    /// Load the model these options select (`None` for `classical`).
+    pub fn load(&self, cfg: &PipelineConfig) -> Result<Option<mountnet_model::weights::Model>, String> {
+        match cfg.estimator {
+            EstimatorKind::Classical => Ok(None),
+            EstimatorKind::Mountnet => mountnet_model::load_model(cfg, self.weights.as_deref()).map(Some).map_err(|e| e.to_string()),
+        }
+    }
+
     /// Build the estimator (checks the weights once, up front).
     pub fn make(&self, cfg: &PipelineConfig) -> Result<Box<dyn Estimator>, String> {
         mountnet_model::make_estimator_full(cfg, self.weights.as_deref(), self.classical_weight)

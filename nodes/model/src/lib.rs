@@ -69,12 +69,20 @@ pub fn make_estimator_with(cfg: &PipelineConfig, weights: Option<&Path>) -> Resu
 /// [`make_estimator_with`] with the weight of the classical evidence next to
 /// the default model's (0 = the network alone).
 pub fn make_estimator_full(cfg: &PipelineConfig, weights: Option<&Path>, classical_weight: f64) -> Result<Box<dyn Estimator>, String> {
-    match cfg.estimator {
-        EstimatorKind::Classical => mountnet_core::pipeline::make_estimator(cfg),
-        EstimatorKind::Mountnet => {
-            let model = load_model(cfg, weights).map_err(|e| e.to_string())?;
-            Ok(Box::new(MountnetEstimator::with_classical(model, cfg.classical, classical_weight)))
-        }
+    let model = match cfg.estimator {
+        EstimatorKind::Classical => None,
+        EstimatorKind::Mountnet => Some(load_model(cfg, weights).map_err(|e| e.to_string())?),
+    };
+    make_estimator_from(cfg, model.as_ref(), classical_weight)
+}
+
+/// [`make_estimator_full`] around a model loaded once (`None` for
+/// `classical`), for callers that build many estimators (one per eval run).
+pub fn make_estimator_from(cfg: &PipelineConfig, model: Option<&Model>, classical_weight: f64) -> Result<Box<dyn Estimator>, String> {
+    match (cfg.estimator, model) {
+        (EstimatorKind::Classical, _) => mountnet_core::pipeline::make_estimator(cfg),
+        (EstimatorKind::Mountnet, Some(m)) => Ok(Box::new(MountnetEstimator::with_classical(m.clone(), cfg.classical, classical_weight))),
+        (EstimatorKind::Mountnet, None) => Err("the mountnet estimator needs a model".into()),
     }
 }
 

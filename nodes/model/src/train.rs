@@ -170,15 +170,9 @@ impl Batch {
     }
 }
 
+/// [`mountnet_core::convention::wrap_pi`] for the f32 angles of training.
 fn wrap(a: f32) -> f32 {
-    let t = std::f32::consts::TAU;
-    let mut a = a % t;
-    if a > std::f32::consts::PI {
-        a -= t;
-    } else if a <= -std::f32::consts::PI {
-        a += t;
-    }
-    a
+    mountnet_core::convention::wrap_pi(a as f64) as f32
 }
 
 /// Item starts for an epoch: `(track, segment, start)`.

@@ -64,7 +64,9 @@ pub const CLASSICAL_INIT: f32 = 0.1;
 /// Initial weight of |ω_z| (scaled) in the axis gate.
 pub const STRAIGHT_INIT: f32 = 5.0;
 
-/// A network and its variables, ready to train or run.
+/// A network and its variables, ready to train or run. A clone shares the
+/// variables (candle tensors are reference-counted), so it is cheap.
+#[derive(Clone)]
 pub struct Model {
     /// Metadata.
     pub info: ModelInfo,
@@ -75,6 +77,7 @@ pub struct Model {
 }
 
 /// Either network.
+#[derive(Clone)]
 pub enum Net {
     /// The paper's CNN.
     Paper(PaperNet),
