@@ -36,12 +36,12 @@ fn wrap(d: f64) -> f64 {
 
 /// The shipped default model on the two bundled drives (both in the
 /// split's test subset, never trained on), at mountings around the full
-/// circle. Bounds: the measured final errors (README: 0.4° on 0047, 9.8° on
-/// 0029, whose 1.6 s gap and short turns leave it less to go on) plus 2°,
-/// so a regression in the model, the fusion or the preprocessing fails.
+/// circle. Bounds: the measured final errors (README: 0.0° on 0047, 8.7° on
+/// 0029, whose 1.6 s gap and short turns leave it less to go on) plus about
+/// 2°, so a regression in the model, the fusion or the preprocessing fails.
 #[test]
 fn shipped_default_model_is_accurate_on_the_recordings() {
-    for (drive, bound) in [("kitti_2011_10_03_drive_0047.mcap", 2.5), ("kitti_2011_09_26_drive_0029.mcap", 12.0)] {
+    for (drive, bound) in [("kitti_2011_10_03_drive_0047.mcap", 2.5), ("kitti_2011_09_26_drive_0029.mcap", 11.0)] {
         for rot in [-150.0, -60.0, 0.0, 45.0, 120.0, 179.0] {
             let r = format!("{rot}");
             let y = final_yaw(&["estimate", &recording(drive), "--estimator", "mountnet", "--rotate-deg", &r, "--json"]);

@@ -103,6 +103,13 @@ impl PaperNet {
 pub const CLASSICAL_BASIS: usize = 1;
 /// See [`CLASSICAL_BASIS`].
 pub const CLASSICAL_FEATURE: usize = 1;
+/// The basis vector (R90·ω_h) and invariant feature (a_z) of the
+/// vertical-curvature evidence Σ a_z·R90·ω_h, which the head also starts
+/// from: over crests and dips a_z = v·q (q the nose-up pitch rate), so
+/// Σ a_z·ω_h points to the vehicle's right and R90 of it forward.
+pub const VERTICAL_BASIS: usize = 3;
+/// See [`VERTICAL_BASIS`].
+pub const VERTICAL_FEATURE: usize = 0;
 /// The invariant feature |ω_z| that closes the axis gate in turns at initialisation.
 pub const STRAIGHT_FEATURE: usize = 8;
 

@@ -63,6 +63,10 @@ pub struct ModelInfo {
 pub const CLASSICAL_INIT: f32 = 0.1;
 /// Initial weight of |ω_z| (scaled) in the axis gate.
 pub const STRAIGHT_INIT: f32 = 5.0;
+/// Initial weight of the vertical-curvature evidence (see
+/// [`crate::arch::VERTICAL_BASIS`]); 3 was the best of 0, 0.3, 1, 3 and 10
+/// on the validation drives, untrained.
+pub const VERTICAL_INIT: f32 = 3.0;
 
 /// A network and its variables, ready to train or run. A clone shares the
 /// variables (candle tensors are reference-counted), so it is cheap.
@@ -135,6 +139,10 @@ impl Model {
                 // The axis gate starts as the classical "driving straight"
                 // selection: closed when |ω_z| is large.
                 values[crate::features::BASIS * dims[1] + crate::arch::EQUI_WIDTH + crate::arch::STRAIGHT_FEATURE] = -STRAIGHT_INIT;
+                // And from the vertical-curvature evidence: w(R90·ω_h) = c·a_z
+                // (a_z = v·q over crests and dips), which gives the sign on
+                // straight roads.
+                values[crate::arch::VERTICAL_BASIS * dims[1] + crate::arch::EQUI_WIDTH + crate::arch::VERTICAL_FEATURE] = VERTICAL_INIT;
             }
             var.set(&Tensor::from_vec(values, dims, &Device::Cpu)?)?;
         }
