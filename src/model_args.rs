@@ -44,8 +44,8 @@ pub struct ModelArgs {
     #[arg(long, value_name = "C")]
     pub change_min_confidence: Option<f64>,
     /// Classical: vertical-curvature evidence, correlation length of its 0.5 s steps (scales its variance; 0 = off, the default).
-    #[arg(long, value_name = "K")]
-    pub vertical_variance_scale: Option<f64>,
+    #[arg(long, value_name = "STEPS")]
+    pub vertical_correlation_steps: Option<f64>,
     /// Classical: vertical-curvature evidence, high-pass box length, seconds (≤ 12.8).
     #[arg(long, value_name = "S")]
     pub vertical_highpass_s: Option<f64>,
@@ -72,7 +72,7 @@ impl ModelArgs {
         sm.change_min_confidence = self.change_min_confidence.unwrap_or(sm.change_min_confidence);
         sm.min_sign_evidence = self.min_sign_evidence.unwrap_or(sm.min_sign_evidence);
         let cl = &mut cfg.classical;
-        cl.vertical_variance_scale = self.vertical_variance_scale.unwrap_or(cl.vertical_variance_scale);
+        cl.vertical_correlation_steps = self.vertical_correlation_steps.unwrap_or(cl.vertical_correlation_steps);
         cl.vertical_highpass_s = self.vertical_highpass_s.unwrap_or(cl.vertical_highpass_s);
         cl.vertical_lowpass_s = self.vertical_lowpass_s.unwrap_or(cl.vertical_lowpass_s);
         cl.vertical_min_vote = self.vertical_min_vote.unwrap_or(cl.vertical_min_vote);

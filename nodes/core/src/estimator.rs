@@ -62,7 +62,7 @@ pub struct ClassicalConfig {
     /// in steps (scales its variance); 0, the default, turns the vertical
     /// evidence off (on the training and validation drives it did not
     /// improve the eval; see the README).
-    pub vertical_variance_scale: f64,
+    pub vertical_correlation_steps: f64,
     /// Without turn evidence, the axis is given a sign only when the vertical
     /// evidence's vote (its component along the axis over its σ) exceeds this.
     pub vertical_min_vote: f64,
@@ -81,7 +81,7 @@ impl Default for ClassicalConfig {
             change_steps: 20,
             vertical_highpass_s: 10.0,
             vertical_lowpass_s: 0.5,
-            vertical_variance_scale: 0.0,
+            vertical_correlation_steps: 0.0,
             vertical_min_vote: 3.0,
         }
     }
@@ -155,10 +155,10 @@ impl Stats {
     /// axis. So Σ a_z ω_h points to the right, and forward is that direction
     /// turned by +90°. This settles the sign on straight roads without turns.
     fn vertical_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
-        if cfg.vertical_variance_scale <= 0.0 {
+        if cfg.vertical_correlation_steps <= 0.0 {
             return None;
         }
-        direction_estimate(self.v, self.vm, cfg.vertical_variance_scale).map(|(right, var)| (wrap_pi(right + std::f64::consts::FRAC_PI_2), var))
+        direction_estimate(self.v, self.vm, cfg.vertical_correlation_steps).map(|(right, var)| (wrap_pi(right + std::f64::consts::FRAC_PI_2), var))
     }
 
     /// The straight-driving axis (mod π) and its variance (rad²).
@@ -277,8 +277,7 @@ impl BandPass {
             if self.made < l {
                 continue;
             }
-            let lp = box_mean(&self.low, self.made, l);
-            out[n] = lp;
+            out[n] = box_mean(&self.low, self.made, l);
             n += 1;
         }
         n
@@ -367,7 +366,7 @@ impl Estimator for Classical {
 
     fn update(&mut self, window: &Window, moving: bool) -> Evidence {
         // The band-pass runs on every sample, so that its state stays continuous.
-        let n = if self.cfg.vertical_variance_scale > 0.0 { self.band.run(window, &self.cfg, &mut self.band_out) } else { 0 };
+        let n = if self.cfg.vertical_correlation_steps > 0.0 { self.band.run(window, &self.cfg, &mut self.band_out) } else { 0 };
         if moving {
             let (fresh, band) = (window.fresh(), &self.band_out[..n]);
             self.long.add(fresh, band, self.cfg.memory_s, self.cfg.straight_rad_s);

@@ -1,5 +1,5 @@
 //! The classical estimator's vertical-curvature evidence (opt-in with
-//! `vertical_variance_scale > 0`): a car at constant speed on a straight road
+//! `vertical_correlation_steps > 0`): a car at constant speed on a straight road
 //! over crests and dips gives no turn and no acceleration evidence, but its
 //! pitch rate and vertical force (a_z = v·q) still say which way is forward.
 
@@ -52,8 +52,8 @@ fn run(cfg: ClassicalConfig, samples: &[[f32; 6]]) -> Option<f64> {
 
 #[test]
 fn vertical_curvature_finds_forward_on_a_straight_hilly_road() {
-    let on = ClassicalConfig { vertical_variance_scale: 16.0, ..ClassicalConfig::default() };
-    let off = ClassicalConfig { vertical_variance_scale: 0.0, ..on };
+    let on = ClassicalConfig { vertical_correlation_steps: 16.0, ..ClassicalConfig::default() };
+    let off = ClassicalConfig { vertical_correlation_steps: 0.0, ..on };
     for (i, psi) in [-150.0, -60.0, 0.0, 45.0, 120.0, 180.0].into_iter().enumerate() {
         let drive = straight_hilly_drive(psi, 120.0, i as u64);
         let est = run(on, &drive).unwrap_or_else(|| panic!("no estimate at ψ = {psi}°"));
