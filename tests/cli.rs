@@ -100,6 +100,28 @@ fn rotating_by_plus_30_moves_the_estimate_by_plus_30() {
     }
 }
 
+/// The opt-in vertical-curvature evidence reaches the estimator from the
+/// command line, and keeps the sign convention on a real drive.
+#[test]
+fn vertical_evidence_flags_change_the_estimate_and_keep_the_convention() {
+    let f = recording(CLEAN);
+    let f = f.to_str().unwrap();
+    let on = ["--vertical-correlation-steps", "16", "--vertical-min-vote", "4"];
+    let plain = json_lines(&mountnet(&["estimate", f, "--json"]));
+    let with: Vec<&str> = ["estimate", f, "--json"].into_iter().chain(on).collect();
+    let vertical = json_lines(&mountnet(&with));
+    assert_eq!(plain.len(), vertical.len());
+    assert_ne!(plain, vertical, "the vertical evidence changed nothing");
+    let base = final_yaw(&vertical);
+    assert!(base.abs() < 5.0, "final {base} (known mounting 0)");
+    for d in [30.0, -120.0] {
+        let ds = format!("{d}");
+        let args: Vec<&str> = with.iter().copied().chain(["--rotate-deg", &ds]).collect();
+        let moved = wrap(final_yaw(&json_lines(&mountnet(&args))) - base);
+        assert!((moved - d).abs() < 1.0, "rotate {d}: moved by {moved}");
+    }
+}
+
 #[test]
 fn summary_reports_angle_convergence_and_drops() {
     let f = recording(GLITCHY);

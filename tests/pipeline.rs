@@ -68,6 +68,20 @@ fn process_pipeline_equals_in_process_estimate_with_mountnet() {
     assert!(live == offline, "{drive}: the mountnet process pipeline differs from `mountnet estimate --estimator mountnet`\n{log}");
 }
 
+/// Stage parameters below `[params]` reach the nodes: with the classical
+/// estimator's opt-in vertical evidence turned on in `[params.classical]`,
+/// the processes equal `mountnet estimate` with the same flags, and differ
+/// from the run without them.
+#[test]
+fn process_pipeline_equals_in_process_estimate_with_classical_params() {
+    let _lock = pipeline_lock();
+    let drive = DRIVES[0];
+    let (live, log) = run_to_end_with(drive, 0.0, "\n[params.classical]\nvertical_correlation_steps = 16.0\nvertical_min_vote = 4.0\n");
+    let offline = estimate_with(drive, &["--vertical-correlation-steps", "16", "--vertical-min-vote", "4"]);
+    assert!(live == offline, "{drive}: the process pipeline with [params.classical] differs from `mountnet estimate` with the same flags\n{log}");
+    assert!(live != estimate(drive), "{drive}: the [params.classical] keys changed nothing");
+}
+
 /// Golden files: `recordings/<drive>.golden.jsonl`, made by `scripts/regen-golden.sh`.
 /// Tolerance: states equal and angles within 0.002° (the files print 1/1000 of a
 /// degree, and libm's trigonometry may differ in the last bits between platforms).
@@ -233,6 +247,12 @@ fn config_errors_name_the_file_and_key() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(err.contains("bad.toml:4") && err.contains("key 'source.speed'"), "{err}");
+    // A misspelt stage parameter is an error, not silently the default.
+    std::fs::write(&p, "[source]\nkind = \"replay\"\nfile = \"x.mcap\"\n[params.classical]\nvertical_min_vot = 4.0\n").unwrap();
+    let out = Command::new(mountnet_bin()).args(["run", "--config"]).arg(&p).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("bad.toml:5") && err.contains("key 'params.classical.vertical_min_vot'") && err.contains("unknown field"), "{err}");
     std::fs::write(&p, "[source]\nkind = \"tape\"\n").unwrap();
     let out = Command::new(mountnet_bin()).args(["run", "--config"]).arg(&p).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);

@@ -33,7 +33,7 @@ pub trait Estimator: Send {
 
 /// Parameters of [`Classical`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ClassicalConfig {
     /// Memory of the accumulated statistics, seconds of driving (exponential forgetting).
     pub memory_s: f64,

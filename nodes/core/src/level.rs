@@ -12,6 +12,7 @@ use nalgebra::Vector3;
 
 /// Parameters of the leveller.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LevelConfig {
     /// Steady-state time constant of the accelerometer correction, seconds.
     pub tau_s: f64,

@@ -77,7 +77,7 @@ impl std::str::FromStr for EstimatorKind {
 
 /// Every parameter of the stage chain.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PipelineConfig {
     /// Preprocessing.
     pub preprocess: PreprocessConfig,

@@ -23,7 +23,7 @@ pub const MAX_GYRO_RAD_S: f32 = 20.0;
 
 /// Parameters of the preprocessing stage.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PreprocessConfig {
     /// Low-pass cut-off, Hz.
     pub cutoff_hz: f64,

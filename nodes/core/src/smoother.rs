@@ -50,7 +50,7 @@ impl std::str::FromStr for SmootherMode {
 
 /// Parameters of the smoother.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SmootherConfig {
     /// Combination mode.
     pub mode: SmootherMode,

@@ -123,7 +123,7 @@ pub struct Motion {
 
 /// Thresholds for [`Motion::is_moving`].
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct MotionConfig {
     /// Moving if the gyro RMS exceeds this, rad/s.
     pub gyro_rms_rad_s: f64,
