@@ -90,10 +90,7 @@ impl ModelArgs {
 
     /// Load the model these options select (`None` for `classical`).
     pub fn load(&self, cfg: &PipelineConfig) -> Result<Option<mountnet_model::weights::Model>, String> {
-        match cfg.estimator {
-            EstimatorKind::Classical => Ok(None),
-            EstimatorKind::Mountnet => mountnet_model::load_model(cfg, self.weights.as_deref()).map(Some).map_err(|e| e.to_string()),
-        }
+        mountnet_model::load_model_for(cfg, self.weights.as_deref())
     }
 
     /// Build the estimator (checks the weights once, up front).

@@ -69,11 +69,16 @@ pub fn make_estimator_with(cfg: &PipelineConfig, weights: Option<&Path>) -> Resu
 /// [`make_estimator_with`] with the weight of the classical evidence next to
 /// the default model's (0 = the network alone).
 pub fn make_estimator_full(cfg: &PipelineConfig, weights: Option<&Path>, classical_weight: f64) -> Result<Box<dyn Estimator>, String> {
-    let model = match cfg.estimator {
-        EstimatorKind::Classical => None,
-        EstimatorKind::Mountnet => Some(load_model(cfg, weights).map_err(|e| e.to_string())?),
-    };
-    make_estimator_from(cfg, model.as_ref(), classical_weight)
+    make_estimator_from(cfg, load_model_for(cfg, weights)?.as_ref(), classical_weight)
+}
+
+/// The model a config runs, loaded once: `None` for `classical`, else the
+/// weights file or the shipped model (an error names the file).
+pub fn load_model_for(cfg: &PipelineConfig, weights: Option<&Path>) -> Result<Option<Model>, String> {
+    match cfg.estimator {
+        EstimatorKind::Classical => Ok(None),
+        EstimatorKind::Mountnet => load_model(cfg, weights).map(Some).map_err(|e| e.to_string()),
+    }
 }
 
 /// [`make_estimator_full`] around a model loaded once (`None` for
