@@ -4,9 +4,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+use mountnet_core::convention::wrap_deg as wrap;
+
+mod common;
+use common::{root, tmpdir};
 
 fn recording(name: &str) -> PathBuf {
     root().join("recordings").join(name)
@@ -17,13 +18,6 @@ const GLITCHY: &str = "kitti_2011_09_26_drive_0029.mcap";
 
 fn mountnet(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_mountnet")).args(args).output().expect("run mountnet")
-}
-
-fn tmpdir(tag: &str) -> PathBuf {
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos();
-    let d = std::env::temp_dir().join(format!("mountnet-cli-{tag}-{}-{nanos}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 fn json_lines(out: &Output) -> Vec<serde_json::Value> {
@@ -37,16 +31,6 @@ fn json_lines(out: &Output) -> Vec<serde_json::Value> {
 
 fn final_yaw(lines: &[serde_json::Value]) -> f64 {
     lines.last().unwrap()["yaw_deg"].as_f64().expect("a final estimate")
-}
-
-fn wrap(d: f64) -> f64 {
-    let mut x = d % 360.0;
-    if x > 180.0 {
-        x -= 360.0;
-    } else if x <= -180.0 {
-        x += 360.0;
-    }
-    x
 }
 
 #[test]

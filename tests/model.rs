@@ -7,6 +7,7 @@ use std::process::{Command, Output};
 
 mod common;
 use common::{root, tmpdir};
+use mountnet_core::convention::wrap_deg as wrap;
 
 fn mountnet(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_mountnet")).args(args).output().expect("run mountnet")
@@ -22,16 +23,6 @@ fn final_yaw(args: &[&str]) -> f64 {
     let text = String::from_utf8(out.stdout).unwrap();
     let last: serde_json::Value = serde_json::from_str(text.lines().last().expect("some lines")).unwrap();
     last["yaw_deg"].as_f64().expect("a final estimate")
-}
-
-fn wrap(d: f64) -> f64 {
-    let mut d = d % 360.0;
-    if d > 180.0 {
-        d -= 360.0;
-    } else if d <= -180.0 {
-        d += 360.0;
-    }
-    d
 }
 
 /// The shipped default model on the two bundled drives (both in the
