@@ -43,6 +43,10 @@ pub struct EvalArgs {
     /// Skip drive plots (faster).
     #[arg(long)]
     pub no_plots: bool,
+    /// Also write every run's step-by-step trace (time, raw and smoothed
+    /// yaw, truth, state, confidence) to traces.json, change runs included.
+    #[arg(long)]
+    pub traces: bool,
     #[command(flatten)]
     pub csv: CsvArgs,
 }
@@ -101,7 +105,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let mut files = Vec::new();
     find_drives(&a.data, &mut files)?;
     anyhow::ensure!(!files.is_empty(), "{}: no .csv or .mcap drive found", a.data.display());
-    let cfg = a.model.config();
+    let cfg = a.model.config().map_err(anyhow::Error::msg)?;
     // Load the model once; every run gets its own estimator around a copy of it.
     let model = a.model.load(&cfg).map_err(anyhow::Error::msg)?;
     let factory = |c: &PipelineConfig| mountnet_model::make_estimator_from(c, model.as_ref(), a.model.classical_weight);
@@ -219,6 +223,16 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     print_report(&report);
     let json_path = a.out.join("eval.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&report)?).with_context(|| format!("{}: cannot write", json_path.display()))?;
+    if a.traces {
+        #[derive(Serialize)]
+        struct Traces<'a> {
+            runs: &'a [Run],
+            change_runs: &'a [Run],
+        }
+        let p = a.out.join("traces.json");
+        std::fs::write(&p, serde_json::to_string(&Traces { runs: &runs, change_runs: &change_runs })?).with_context(|| format!("{}: cannot write", p.display()))?;
+        eprintln!("wrote {}", p.display());
+    }
     if !a.no_plots {
         crate::plot::error_curve_plot(&report.error_curve, &report.estimator, &a.out.join("error_vs_time.png"))?;
     }

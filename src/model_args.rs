@@ -55,11 +55,35 @@ pub struct ModelArgs {
     /// Classical: without turn evidence, least vote of the vertical evidence for the axis' sign.
     #[arg(long, value_name = "Z")]
     pub vertical_min_vote: Option<f64>,
+    /// Set any stage parameter, as in the `[params]` table of a pipeline
+    /// file: `--param classical.change_memory_s=10 --param smoother.n=20`
+    /// (repeatable; applied after the other options).
+    #[arg(long = "param", value_name = "KEY=VALUE")]
+    pub params: Vec<String>,
+}
+
+/// Set one dotted `key=value` in a pipeline config, with the same checks as
+/// a pipeline file: the key must exist and the value must have its type.
+pub fn apply_param(cfg: &PipelineConfig, kv: &str) -> Result<PipelineConfig, String> {
+    let (key, val) = kv.split_once('=').ok_or_else(|| format!("--param {kv}: expected KEY=VALUE, e.g. classical.memory_s=60"))?;
+    let (key, val) = (key.trim(), val.trim());
+    let mut root = toml::Value::try_from(cfg).map_err(|e| format!("--param {kv}: {e}"))?;
+    // A TOML value (number, boolean, quoted string); anything else is a bare string.
+    let value = toml::from_str::<toml::Table>(&format!("v = {val}")).ok().and_then(|mut t| t.remove("v")).unwrap_or_else(|| toml::Value::String(val.to_string()));
+    let mut slot = &mut root;
+    for part in key.split('.') {
+        slot = slot.as_table_mut().and_then(|t| t.get_mut(part)).ok_or_else(|| format!("--param {kv}: no parameter '{key}' (keys look like classical.memory_s or smoother.change_deg)"))?;
+    }
+    if slot.is_table() {
+        return Err(format!("--param {kv}: '{key}' is a table, not a parameter"));
+    }
+    *slot = value;
+    root.try_into::<PipelineConfig>().map_err(|e| format!("--param {kv}: {}", e.message()))
 }
 
 impl ModelArgs {
     /// The pipeline config these options select.
-    pub fn config(&self) -> PipelineConfig {
+    pub fn config(&self) -> Result<PipelineConfig, String> {
         let mut cfg = PipelineConfig::default();
         cfg.estimator = if self.weights.is_some() { EstimatorKind::Mountnet } else { self.estimator };
         cfg.model = self.model;
@@ -85,7 +109,7 @@ impl ModelArgs {
                 };
             }
         }
-        cfg
+        self.params.iter().try_fold(cfg, |c, kv| apply_param(&c, kv))
     }
 
     /// Load the model these options select (`None` for `classical`).
@@ -100,7 +124,7 @@ impl ModelArgs {
 
     /// A short name for reports: `classical`, `mountnet/default`, `mountnet/paper` or the weights file.
     pub fn label(&self) -> String {
-        match (&self.weights, self.config().estimator) {
+        match (&self.weights, self.estimator) {
             (Some(w), _) => format!("mountnet ({})", w.display()),
             (None, EstimatorKind::Classical) => "classical".into(),
             (None, EstimatorKind::Mountnet) => format!("mountnet/{:?}", self.model).to_lowercase(),

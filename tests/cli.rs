@@ -106,6 +106,24 @@ fn vertical_evidence_flags_change_the_estimate_and_keep_the_convention() {
     }
 }
 
+/// `--param` reaches any stage parameter, equals its dedicated flag, and
+/// names a bad key or value in a one-line error.
+#[test]
+fn param_overrides_reach_the_stages_and_bad_ones_are_named() {
+    let f = recording(CLEAN);
+    let f = f.to_str().unwrap();
+    let plain = json_lines(&mountnet(&["estimate", f, "--json"]));
+    let by_flag = json_lines(&mountnet(&["estimate", f, "--json", "--vertical-correlation-steps", "16"]));
+    let by_param = json_lines(&mountnet(&["estimate", f, "--json", "--param", "classical.vertical_correlation_steps=16"]));
+    assert_eq!(by_flag, by_param);
+    assert_ne!(plain, by_param, "the parameter changed nothing");
+    let short = json_lines(&mountnet(&["estimate", f, "--json", "--param", "smoother.n=4"]));
+    assert_ne!(plain, short, "smoother.n changed nothing");
+    assert_clean_error(&mountnet(&["estimate", f, "--param", "classical.no_such_key=1"]), &["--param", "classical.no_such_key"]);
+    assert_clean_error(&mountnet(&["estimate", f, "--param", "smoother.n=many"]), &["--param", "smoother.n=many", "invalid type"]);
+    assert_clean_error(&mountnet(&["estimate", f, "--param", "classical"]), &["--param", "KEY=VALUE"]);
+}
+
 #[test]
 fn summary_reports_angle_convergence_and_drops() {
     let f = recording(GLITCHY);

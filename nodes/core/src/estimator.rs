@@ -17,6 +17,9 @@ pub struct Evidence {
     pub axis: [f64; 2],
     /// Confidence in [0, 1].
     pub confidence: f64,
+    /// The estimator detected a re-mount at this step and restarted its
+    /// statistics; what came before is about the old mounting.
+    pub remount: bool,
 }
 
 /// A yaw mounting estimator: one call per 0.5 s window.
@@ -48,8 +51,11 @@ pub struct ClassicalConfig {
     /// Memory of the short-term statistics used to detect a re-mount, seconds of driving.
     pub change_memory_s: f64,
     /// A re-mount is declared when the short-term estimate differs from the
-    /// long-term one by more than this, degrees (and by 3 σ of both) ...
+    /// long-term one by more than this, degrees, and by `change_sigmas` σ
+    /// of both ...
     pub change_deg: f64,
+    /// ... (the σ of both summed) ...
+    pub change_sigmas: f64,
     /// ... for this many consecutive steps.
     pub change_steps: u32,
     /// Vertical-curvature evidence: the band-pass applied to a_z and the
@@ -76,9 +82,10 @@ impl Default for ClassicalConfig {
             correlation_samples: 10.0,
             confidence_sigma_deg: 5.0,
             min_turn_sigma_deg: 45.0,
-            change_memory_s: 60.0,
+            change_memory_s: 20.0,
             change_deg: 20.0,
-            change_steps: 20,
+            change_sigmas: 4.0,
+            change_steps: 12,
             vertical_highpass_s: 10.0,
             vertical_lowpass_s: 0.5,
             vertical_correlation_steps: 0.0,
@@ -190,9 +197,16 @@ impl Stats {
     /// estimates (turns and vertical curvature), each weighted by its
     /// component along the axis over its σ.
     fn estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
+        self.estimate_with_vote(cfg).map(|(psi, var, _)| (psi, var))
+    }
+
+    /// [`Stats::estimate`] plus the strength of its sign: the vote |z| when
+    /// the sign of the straight-driving axis was voted, infinity when the
+    /// turn estimate alone gave it (its variance then covers the sign).
+    fn estimate_with_vote(&self, cfg: &ClassicalConfig) -> Option<(f64, f64, f64)> {
         let turn = self.turn_estimate(cfg).filter(|(_, var)| var.sqrt() <= cfg.min_turn_sigma_deg.to_radians());
         let vertical = self.vertical_estimate(cfg);
-        let Some((axis, var_a)) = self.axis_estimate(cfg) else { return turn };
+        let Some((axis, var_a)) = self.axis_estimate(cfg) else { return turn.map(|(psi, var)| (psi, var, f64::INFINITY)) };
         let vote = |e: Option<(f64, f64)>| e.map_or(0.0, |(psi, var)| wrap_pi(psi - axis).cos() / var.sqrt().max(1e-6));
         let z = vote(turn) + vote(vertical);
         if turn.is_none() && z.abs() < cfg.vertical_min_vote {
@@ -202,7 +216,8 @@ impl Stats {
         // The signed estimates that agree with the chosen sign sharpen the
         // axis; one that the vote overruled is no use.
         let agrees = |e: &(f64, f64)| wrap_pi(e.0 - cand).abs() <= std::f64::consts::FRAC_PI_2;
-        Some([turn, vertical].into_iter().flatten().filter(agrees).fold((cand, var_a), fuse))
+        let (psi, var) = [turn, vertical].into_iter().flatten().filter(agrees).fold((cand, var_a), fuse);
+        Some((psi, var, z.abs()))
     }
 }
 
@@ -310,8 +325,9 @@ fn box_mean<const N: usize>(ring: &[[f64; 3]; N], end: usize, len: usize) -> [f6
 ///   with weights from their approximate angular variances.
 /// - Re-mount: a second set of statistics with a short memory runs alongside;
 ///   when it disagrees with the long-term estimate by more than
-///   `change_deg` (and 3 σ) for `change_steps` steps, the long-term
-///   statistics are replaced by the short-term ones.
+///   `change_deg` (and `change_sigmas` σ) for `change_steps` steps, the
+///   long-term statistics are replaced by the short-term ones, and the
+///   output says so ([`Evidence::remount`]) so that the smoother restarts.
 #[derive(Clone, Debug)]
 pub struct Classical {
     cfg: ClassicalConfig,
@@ -339,23 +355,29 @@ impl Classical {
         self.changes
     }
 
-    fn check_change(&mut self) {
-        let (Some((pl, vl)), Some((ps, vs))) = (self.long.estimate(&self.cfg), self.short.estimate(&self.cfg)) else {
+    /// Compare the short-term with the long-term estimate; true when a
+    /// re-mount is declared (and the long-term statistics restarted).
+    fn check_change(&mut self) -> bool {
+        let (Some((pl, vl)), Some((ps, vs, vote))) = (self.long.estimate(&self.cfg), self.short.estimate_with_vote(&self.cfg)) else {
             self.disagree = 0;
-            return;
+            return false;
         };
         let d = wrap_pi(ps - pl).abs();
-        let thr = self.cfg.change_deg.to_radians().max(3.0 * (vl.sqrt() + vs.sqrt()));
-        if d > thr {
+        let thr = self.cfg.change_deg.to_radians().max(self.cfg.change_sigmas * (vl.sqrt() + vs.sqrt()));
+        // The σ of a voted axis does not cover its sign: a short-term
+        // estimate whose sign is barely voted cannot declare a re-mount.
+        if d > thr && vote >= self.cfg.change_sigmas {
             self.disagree += 1;
             if self.disagree >= self.cfg.change_steps {
                 self.long = self.short.clone();
                 self.disagree = 0;
                 self.changes += 1;
+                return true;
             }
         } else {
             self.disagree = 0;
         }
+        false
     }
 }
 
@@ -367,19 +389,20 @@ impl Estimator for Classical {
     fn update(&mut self, window: &Window, moving: bool) -> Evidence {
         // The band-pass runs on every sample, so that its state stays continuous.
         let n = if self.cfg.vertical_correlation_steps > 0.0 { self.band.run(window, &self.cfg, &mut self.band_out) } else { 0 };
+        let mut remount = false;
         if moving {
             let (fresh, band) = (window.fresh(), &self.band_out[..n]);
             self.long.add(fresh, band, self.cfg.memory_s, self.cfg.straight_rad_s);
             self.short.add(fresh, band, self.cfg.change_memory_s, self.cfg.straight_rad_s);
-            self.check_change();
+            remount = self.check_change();
         }
         match self.estimate() {
             Some((psi, var)) => {
                 let s0 = self.cfg.confidence_sigma_deg.to_radians();
                 let conf = 1.0 / (1.0 + var / (s0 * s0));
-                Evidence { yaw_rad: Some(psi), vector: [conf * psi.cos(), conf * psi.sin()], axis: [0.0; 2], confidence: conf }
+                Evidence { yaw_rad: Some(psi), vector: [conf * psi.cos(), conf * psi.sin()], axis: [0.0; 2], confidence: conf, remount }
             }
-            None => Evidence::default(),
+            None => Evidence { remount, ..Evidence::default() },
         }
     }
 

@@ -64,6 +64,9 @@ pub const RAW_FLAG_VALID: u32 = 1;
 pub const RAW_FLAG_MOVING: u32 = 2;
 /// Flag on [`RawYaw::flags`]: a full 5 s window was available.
 pub const RAW_FLAG_WINDOW: u32 = 4;
+/// Flag on [`RawYaw::flags`]: the estimator detected a re-mount at this
+/// step and restarted its own statistics; the smoother restarts too.
+pub const RAW_FLAG_REMOUNT: u32 = 8;
 
 /// The estimator's output for one 0.5 s step.
 #[repr(C)]

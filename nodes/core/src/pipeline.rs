@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::estimator::{Classical, ClassicalConfig, Estimator};
-use crate::message::{ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_MOVING, RAW_FLAG_VALID, RAW_FLAG_WINDOW};
+use crate::message::{ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_MOVING, RAW_FLAG_REMOUNT, RAW_FLAG_VALID, RAW_FLAG_WINDOW};
 use crate::preprocess::{PreprocessConfig, PreprocessStats, Preprocessor};
 use crate::smoother::{Smoother, SmootherConfig, SmootherMode};
 use crate::window::{Motion, MotionConfig, Step, Windower};
@@ -163,6 +163,9 @@ impl Stage for InferStage {
             raw.flags |= RAW_FLAG_WINDOW;
             if moving {
                 raw.flags |= RAW_FLAG_MOVING;
+            }
+            if ev.remount {
+                raw.flags |= RAW_FLAG_REMOUNT;
             }
             if let Some(y) = ev.yaw_rad {
                 raw.flags |= RAW_FLAG_VALID;

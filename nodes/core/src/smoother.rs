@@ -11,13 +11,15 @@
 //!   `change_deg` for `change_steps` steps, the box was re-mounted and the
 //!   long sum restarts from the short one.
 //!
-//! In both modes the estimate is held while the vehicle is stationary.
+//! In both modes the estimate is held while the vehicle is stationary, and
+//! a re-mount the estimator declares (`RAW_FLAG_REMOUNT`) restarts the
+//! smoother from what is known about the new mounting.
 
 use nalgebra::{Rotation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
 use crate::convention::wrap_pi;
-use crate::message::{EstimateState, RawYaw, YawEstimate, RAW_FLAG_WINDOW};
+use crate::message::{EstimateState, RawYaw, YawEstimate, RAW_FLAG_REMOUNT, RAW_FLAG_WINDOW};
 
 /// Most raw outputs averaged (the paper's N = 30, i.e. 15 s at 2 Hz).
 pub const MAX_N: usize = 30;
@@ -223,8 +225,28 @@ impl Smoother {
         (sy.atan2(sx), r * sc / self.len as f64)
     }
 
+    /// The estimator declared a re-mount: drop what is about the old
+    /// mounting. Average forgets its ring. Fusion keeps only the short sums
+    /// and, as at start-up, gives no estimate until the sign evidence
+    /// reaches `min_sign_evidence` again.
+    fn restart(&mut self) {
+        self.len = 0;
+        self.head = 0;
+        self.long = self.short;
+        self.long_axis = self.short_axis;
+        if self.cfg.mode == SmootherMode::Fusion {
+            // As at start-up, no estimate until the sign is known again.
+            self.yaw = f64::NAN;
+        }
+        self.disagree = 0;
+        self.changes += 1;
+    }
+
     /// Process one raw output.
     pub fn update(&mut self, raw: &RawYaw) -> YawEstimate {
+        if raw.flags & RAW_FLAG_REMOUNT != 0 {
+            self.restart();
+        }
         let has_window = raw.flags & RAW_FLAG_WINDOW != 0;
         let state = if !has_window {
             EstimateState::WarmingUp
@@ -414,6 +436,51 @@ mod tests {
         assert!(steps <= 12, "took {steps} steps");
         // Without the change detector the long sum would still point near 0° after 6 s.
         let _ = e;
+    }
+
+    #[test]
+    fn a_declared_remount_restarts_the_average() {
+        let mut s = Smoother::new(SmootherConfig::default());
+        for _ in 0..30 {
+            s.update(&raw(10.0, true));
+        }
+        // Without the flag one new output barely moves the average of 30 ...
+        let mut t = s.clone();
+        let e = t.update(&raw(100.0, true));
+        assert!(((e.yaw_rad as f64).to_degrees() - 10.0).abs() < 5.0);
+        // ... with it, the old mounting is forgotten at once.
+        let e = s.update(&RawYaw { flags: raw(100.0, true).flags | RAW_FLAG_REMOUNT, ..raw(100.0, true) });
+        assert!(((e.yaw_rad as f64).to_degrees() - 100.0).abs() < 1e-4);
+        assert_eq!((s.changes(), e.n), (1, 31));
+    }
+
+    #[test]
+    fn a_declared_remount_makes_fusion_wait_for_the_sign_again() {
+        // The smoother's own detector off: only the estimator's flag acts.
+        let cfg = SmootherConfig { mode: SmootherMode::Fusion, half_confidence_evidence: 1.0, change_deg: 180.0, ..SmootherConfig::default() };
+        let mut s = Smoother::new(cfg);
+        for _ in 0..200 {
+            s.update(&ev(0.0, 0.05));
+        }
+        assert_eq!(s.update(&ev(0.0, 0.05)).state(), EstimateState::Tracking);
+        let flagged = |deg: f64, len: f64| RawYaw { flags: ev(deg, len).flags | RAW_FLAG_REMOUNT, ..ev(deg, len) };
+        // Re-mounted to 120°: the short sum is too weak to know the sign,
+        // so, as at start-up, there is no estimate ...
+        let mut unflagged = s.clone();
+        let e = s.update(&flagged(120.0, 0.05));
+        assert_eq!(e.state(), EstimateState::WarmingUp);
+        assert!(e.yaw_rad.is_nan());
+        assert_eq!(s.changes(), 1);
+        // ... until evidence about the new mounting has come in; without
+        // the flag the old evidence still holds the estimate far away.
+        let (mut e, mut u) = (e, YawEstimate::default());
+        for _ in 0..20 {
+            e = s.update(&ev(120.0, 0.3));
+            u = unflagged.update(&ev(120.0, 0.3));
+        }
+        assert_eq!(e.state(), EstimateState::Tracking);
+        assert!(((e.yaw_rad as f64).to_degrees() - 120.0).abs() < 5.0, "{}", (e.yaw_rad as f64).to_degrees());
+        assert!(((u.yaw_rad as f64).to_degrees() - 120.0).abs() > 20.0, "{}", (u.yaw_rad as f64).to_degrees());
     }
 
     #[test]

@@ -583,3 +583,41 @@ fn remount_across_a_gap_is_followed() {
     assert!(vert.abs() < 0.05, "vertical mean {vert} 10–20 s after the gap");
     assert!(diff_deg(yaw, base_yaw).abs() < 10.0, "a roll re-mount moved the yaw to {yaw}° from {base_yaw}°");
 }
+
+/// A box turned about up mid-drive (no gap, no tilt change) on a long real
+/// drive of `../shared/data` (KITTI 2011_10_03_drive_0027, 471 s, city
+/// driving): the classical estimator declares the re-mount, the smoother
+/// restarts, and the estimate ends at the new mounting. With re-mount
+/// detection off, 230 s of the old mounting hold it far away.
+#[test]
+fn remount_about_up_mid_drive_is_detected_and_followed() {
+    use mountnet_core::convention::rotate_samples_with_change;
+    use mountnet_core::csv_reader::CsvOptions;
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/kitti/2011_10_03_drive_0027_extract.csv");
+    let s = mountnet_core::mcap_io::read_drive(&path, &CsvOptions::default()).unwrap_or_else(|e| panic!("{e}")).samples;
+    let t_change = s[0].t_ns + 230_000_000_000;
+    let mut g = s.clone();
+    assert!(rotate_samples_with_change(&mut g, 0.0, 70.0, t_change));
+    let run_with = |cfg: &PipelineConfig| Pipeline::new(cfg).expect("pipeline").run(&g);
+    let base_yaw = final_yaw(&s, "as is");
+    // Truth after the change: the as-is estimate (mounting 0 plus its own
+    // error) turned by the +70° re-mount, per the convention.
+    let truth = base_yaw + 70.0;
+    // The final error, and how long after the change the estimate got within 8° and stayed.
+    let follow = |cfg: &PipelineConfig| {
+        let est = run_with(cfg);
+        let err = diff_deg(final_yaw_deg(&est).expect("an estimate"), truth).abs();
+        let off = |e: &YawEstimate| !(e.yaw_rad.is_finite() && diff_deg((e.yaw_rad as f64).to_degrees(), truth).abs() < 8.0);
+        let last_off = est.iter().rposition(off).expect("wrong before the change");
+        (err, (est[last_off].t_ns.saturating_sub(t_change)) as f64 * 1e-9)
+    };
+    let (err, back_s) = follow(&PipelineConfig::default());
+    let mut off = PipelineConfig::default();
+    off.classical.change_deg = 180.0;
+    let (err_off, back_off_s) = follow(&off);
+    eprintln!("re-mount about up at 230 s: final error {err:.2}°, within 8° from {back_s:.1} s after; without detection {err_off:.2}° from {back_off_s:.1} s");
+    assert!(err < 8.0, "final error {err:.1}° from the new mounting");
+    // Without detection only forgetting (120 s memory) lets the old mounting go.
+    assert!(back_s < 60.0, "took {back_s:.1} s to get within 8° of the new mounting");
+    assert!(back_off_s > back_s + 30.0, "without re-mount detection it took {back_off_s:.1} s, with it {back_s:.1} s");
+}

@@ -104,7 +104,7 @@ impl MountnetEstimator {
             Net::Paper(_) => {
                 // Trained towards unit length: the length is a (weak) confidence.
                 let conf = (len as f64).min(1.0);
-                Evidence { yaw_rad: Some(yaw), vector: [conf * yaw.cos(), conf * yaw.sin()], axis: [0.0; 2], confidence: conf }
+                Evidence { yaw_rad: Some(yaw), vector: [conf * yaw.cos(), conf * yaw.sin()], axis: [0.0; 2], confidence: conf, remount: false }
             }
             Net::Equivariant(_) => {
                 // Natural parameters of von Mises densities (trained so): the
@@ -113,7 +113,7 @@ impl MountnetEstimator {
                 let y = [v[0] as f64, v[1] as f64];
                 let z = [v[2] as f64, v[3] as f64];
                 let (psi, kappa) = mountnet_core::smoother::combine_evidence(y, z);
-                Evidence { yaw_rad: Some(psi), vector: y, axis: z, confidence: kappa / (kappa + 1.0) }
+                Evidence { yaw_rad: Some(psi), vector: y, axis: z, confidence: kappa / (kappa + 1.0), remount: false }
             }
         }
     }
@@ -137,6 +137,8 @@ impl Estimator for MountnetEstimator {
                 return Evidence::default();
             }
         };
+        // A re-mount the classical estimator detected restarts the smoother too.
+        ev.remount = classical.is_some_and(|c| c.remount);
         if let Some(Evidence { yaw_rad: Some(psi), confidence, .. }) = classical {
             let w = self.classical_weight * confidence;
             ev.vector = [ev.vector[0] + w * psi.cos(), ev.vector[1] + w * psi.sin()];
