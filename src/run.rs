@@ -157,6 +157,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     let mut last_estimate_t: Option<u64> = None;
     let is_replay = matches!(file.source, mountnet_runtime::config::SourceConfig::Replay { .. });
     let mut ready = std::collections::HashSet::new();
+    let mut permanent: Option<&'static str> = None;
     let result = loop {
         if node.wait(Duration::ZERO).is_err() {
             eprintln!("[run] interrupted: stopping the pipeline");
@@ -224,6 +225,10 @@ pub fn run(a: RunArgs) -> Result<()> {
                     source_done = Some(Instant::now());
                     continue;
                 }
+                if status.code() == Some(mountnet_runtime::node::EXIT_PERMANENT) {
+                    permanent = Some(p.name);
+                    break;
+                }
                 let backoff = Duration::from_millis(100u64 << p.restarts.min(4)).min(Duration::from_secs(2));
                 p.restarts += 1;
                 // Free what the dead process left in shared memory, so its
@@ -232,6 +237,11 @@ pub fn run(a: RunArgs) -> Result<()> {
                 eprintln!("[run] {} exited ({status}); cleaned {freed} dead iceoryx2 node(s); restart {} in {} ms", p.name, p.restarts, backoff.as_millis());
                 p.next_start = Some(Instant::now() + backoff);
             }
+        }
+        if let Some(name) = permanent {
+            // Its error line (already printed) names the file and the problem.
+            eprintln!("[run] {name} failed with an error that a restart cannot fix; stopping the pipeline");
+            break Err(anyhow::anyhow!("{name} failed: see its error line (exit status {})", mountnet_runtime::node::EXIT_PERMANENT));
         }
         // After the source finished, stop once the estimates have drained.
         if let Some(t) = source_done {

@@ -262,6 +262,40 @@ fn config_errors_name_the_file_and_key() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A replay file that is missing or corrupt cannot be fixed by a restart:
+/// the source exits with the permanent-failure status, and the launcher
+/// stops the pipeline with an error naming the file instead of restarting
+/// the source forever.
+#[test]
+fn a_missing_or_corrupt_replay_file_stops_the_pipeline_instead_of_restarting() {
+    let dir = tmpdir("permanent");
+    let garbage = dir.join("garbage.mcap");
+    std::fs::write(&garbage, b"this is not an MCAP file at all").unwrap();
+    for (file, what) in [(dir.join("missing.mcap"), "cannot open"), (garbage, "garbage.mcap")] {
+        let cfg = replay_config(&dir, &file, 0.0);
+        let mut child = Command::new(mountnet_bin()).args(["run", "--config"]).arg(&cfg).stderr(std::process::Stdio::piped()).spawn().unwrap();
+        let start = Instant::now();
+        let status = loop {
+            if let Some(st) = child.try_wait().unwrap() {
+                break st;
+            }
+            if start.elapsed() > Duration::from_secs(30) {
+                child.kill().ok();
+                panic!("{}: the launcher was still running after 30 s", file.display());
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        let mut err = String::new();
+        std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+        assert!(!status.success(), "{err}");
+        assert!(err.contains(&*file.to_string_lossy()) && err.contains(what), "{err}");
+        assert!(err.contains("a restart cannot fix"), "{err}");
+        assert!(!err.contains("restart 1 in"), "the source was restarted:\n{err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// Replay from a recorded stage: record every edge of a run, then swap the
 /// nodes upstream of `/imu/level` (and of `/yaw/raw`) for the replayer. The
 /// downstream stages must give exactly the original estimates.

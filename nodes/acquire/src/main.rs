@@ -38,7 +38,7 @@ struct Args {
 fn main() {
     mountnet_runtime::node::node_main("acquire", || {
         let args = Args::parse();
-        let cfg = PipelineFile::load(&args.config)?;
+        let cfg = PipelineFile::load(&args.config).map_err(mountnet_runtime::node::permanent)?;
         match cfg.source {
             SourceConfig::Replay { file, speed, stage } => replay::run(&file, speed, &stage, args.wait_subscribers, args.resume_at_ns),
             SourceConfig::Serial { port, baud } => serial::run(&port, baud, args.wait_subscribers),

@@ -22,7 +22,8 @@ pub fn run(file: &Path, speed: f64, stage: &str, wait_subscribers: usize, resume
         "yaw/raw" => return replay_stage::<RawYaw>(file, YAW_RAW_TOPIC, YAW_RAW, speed, wait_subscribers),
         _ => {}
     }
-    let drive = read_drive(file, &CsvOptions::default())?;
+    // A missing or corrupt file stays so: no restart can fix it.
+    let drive = read_drive(file, &CsvOptions::default()).map_err(mountnet_runtime::node::permanent)?;
     let skip = resume_at_ns.map(|t| drive.samples.iter().position(|s| s.t_ns >= t).unwrap_or(drive.samples.len())).unwrap_or(0);
     let node = open_node("acquire")?;
     let publ = BusPublisher::<ImuSample>::new(&node, IMU_RAW)?;
@@ -53,7 +54,7 @@ fn replay_stage<T>(file: &Path, mcap_topic: &str, bus_topic: &str, speed: f64, w
 where
     T: serde::de::DeserializeOwned + mountnet_runtime::bus::ZeroCopySend + Copy + std::fmt::Debug + mountnet_runtime::node::Stamped + 'static,
 {
-    let msgs: Vec<T> = read_topic(file, mcap_topic)?;
+    let msgs: Vec<T> = read_topic(file, mcap_topic).map_err(mountnet_runtime::node::permanent)?;
     let node = open_node("acquire")?;
     let publ = BusPublisher::<T>::new(&node, bus_topic)?;
     publ.wait_for_subscribers(&node, wait_subscribers, Duration::from_secs(20))?;

@@ -94,10 +94,34 @@ where
     Ok(())
 }
 
-/// The `main` of a node: run `f`, print a one-line error and exit 1 on failure.
+/// Exit status of a node that failed in a way a restart cannot fix (a
+/// missing or corrupt input file, a bad config): `EX_CONFIG` of sysexits.h.
+/// The launcher stops the pipeline instead of restarting the node.
+pub const EXIT_PERMANENT: i32 = 78;
+
+/// An error that a restart cannot fix; see [`permanent`].
+#[derive(Debug)]
+pub struct Permanent(pub anyhow::Error);
+
+impl std::fmt::Display for Permanent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:#}", self.0)
+    }
+}
+
+impl std::error::Error for Permanent {}
+
+/// Mark an error as permanent: the node exits with [`EXIT_PERMANENT`].
+pub fn permanent(e: impl Into<anyhow::Error>) -> anyhow::Error {
+    anyhow::Error::new(Permanent(e.into()))
+}
+
+/// The `main` of a node: run `f`, print a one-line error and exit 1 on
+/// failure, or [`EXIT_PERMANENT`] when the error is [`permanent`].
 pub fn node_main(name: &str, f: impl FnOnce() -> Result<()>) {
     if let Err(e) = f() {
         eprintln!("{name}: error: {e:#}");
-        std::process::exit(1);
+        let code = if e.chain().any(|c| c.is::<Permanent>()) { EXIT_PERMANENT } else { 1 };
+        std::process::exit(code);
     }
 }
