@@ -85,8 +85,9 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
         anyhow::ensure!(d.is_finite(), "--rotate-deg must be a finite number");
         anyhow::ensure!(rotate_samples(&mut drive.samples, d), "{}: no finite sample to rotate", a.file.display());
     }
-    let cfg = a.model.config().map_err(anyhow::Error::msg)?;
-    let mut pipeline = Pipeline::with_factory(&cfg, &|c: &PipelineConfig| a.model.make(c)).map_err(anyhow::Error::msg)?;
+    let (cfg, model) = a.model.resolve().map_err(anyhow::Error::msg)?;
+    let factory = |c: &PipelineConfig| mountnet_model::make_estimator_from(c, model.as_ref(), a.model.classical_weight);
+    let mut pipeline = Pipeline::with_factory(&cfg, &factory).map_err(anyhow::Error::msg)?;
     let est = pipeline.run(&drive.samples);
     let t0 = drive.samples.first().map(|s| s.t_ns).unwrap_or(0);
     let truth = drive.meta.base_mount_deg().map(|b| wrap_deg(b + a.rotate_deg.unwrap_or(0.0)));

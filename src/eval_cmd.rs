@@ -105,9 +105,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let mut files = Vec::new();
     find_drives(&a.data, &mut files)?;
     anyhow::ensure!(!files.is_empty(), "{}: no .csv or .mcap drive found", a.data.display());
-    let cfg = a.model.config().map_err(anyhow::Error::msg)?;
     // Load the model once; every run gets its own estimator around a copy of it.
-    let model = a.model.load(&cfg).map_err(anyhow::Error::msg)?;
+    let (cfg, model) = a.model.resolve().map_err(anyhow::Error::msg)?;
     let factory = |c: &PipelineConfig| mountnet_model::make_estimator_from(c, model.as_ref(), a.model.classical_weight);
     let split = match &a.split {
         Some(p) => Some(mountnet_model::dataset::Split::load(p).map_err(anyhow::Error::msg)?),

@@ -3,7 +3,6 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use mountnet_core::estimator::Estimator;
 use mountnet_core::pipeline::{EstimatorKind, ModelKind, PipelineConfig};
 use mountnet_core::smoother::SmootherMode;
 
@@ -82,8 +81,9 @@ pub fn apply_param(cfg: &PipelineConfig, kv: &str) -> Result<PipelineConfig, Str
 }
 
 impl ModelArgs {
-    /// The pipeline config these options select.
-    pub fn config(&self) -> Result<PipelineConfig, String> {
+    /// The pipeline config these options select, and the model it runs
+    /// (`None` for `classical`), read once.
+    pub fn resolve(&self) -> Result<(PipelineConfig, Option<mountnet_model::weights::Model>), String> {
         let mut cfg = PipelineConfig::default();
         cfg.estimator = if self.weights.is_some() { EstimatorKind::Mountnet } else { self.estimator };
         cfg.model = self.model;
@@ -100,26 +100,16 @@ impl ModelArgs {
         cl.vertical_highpass_s = self.vertical_highpass_s.unwrap_or(cl.vertical_highpass_s);
         cl.vertical_lowpass_s = self.vertical_lowpass_s.unwrap_or(cl.vertical_lowpass_s);
         cl.vertical_min_vote = self.vertical_min_vote.unwrap_or(cl.vertical_min_vote);
-        if let (Some(w), SmootherMode::Auto) = (&self.weights, self.smoother) {
+        let mut cfg = self.params.iter().try_fold(cfg, |c, kv| apply_param(&c, kv))?;
+        let model = mountnet_model::load_model_for(&cfg, self.weights.as_deref())?;
+        if let (Some(m), Some(_), SmootherMode::Auto) = (&model, &self.weights, cfg.smoother.mode) {
             // A weights file says its own architecture: resolve `auto` from it.
-            if let Ok(m) = mountnet_model::weights::Model::load(w) {
-                cfg.model = match m.info.arch {
-                    mountnet_model::arch::Arch::Paper => ModelKind::Paper,
-                    mountnet_model::arch::Arch::Equivariant => ModelKind::Default,
-                };
-            }
+            cfg.model = match m.info.arch {
+                mountnet_model::arch::Arch::Paper => ModelKind::Paper,
+                mountnet_model::arch::Arch::Equivariant => ModelKind::Default,
+            };
         }
-        self.params.iter().try_fold(cfg, |c, kv| apply_param(&c, kv))
-    }
-
-    /// Load the model these options select (`None` for `classical`).
-    pub fn load(&self, cfg: &PipelineConfig) -> Result<Option<mountnet_model::weights::Model>, String> {
-        mountnet_model::load_model_for(cfg, self.weights.as_deref())
-    }
-
-    /// Build the estimator (checks the weights once, up front).
-    pub fn make(&self, cfg: &PipelineConfig) -> Result<Box<dyn Estimator>, String> {
-        mountnet_model::make_estimator_full(cfg, self.weights.as_deref(), self.classical_weight)
+        Ok((cfg, model))
     }
 
     /// A short name for reports: `classical`, `mountnet/default`, `mountnet/paper` or the weights file.
