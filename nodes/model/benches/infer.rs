@@ -2,7 +2,11 @@
 //!
 //! - `infer/<model>/batch1`: one window through [`MountnetEstimator::infer`]
 //!   (features + forward: the fast allocation-free pass for the default
-//!   model, candle for the paper's), the per-step cost in the pipeline;
+//!   model, candle for the paper's), the same window every call, so nothing
+//!   is reused;
+//! - `infer/default/batch1_streamed` (p50/p99 only): consecutive windows of a
+//!   drive, as the pipeline feeds them, so the fast path reuses the previous
+//!   window's first two layers: the per-step cost in the pipeline;
 //! - `infer/default/candle_batch1`: the default model through candle;
 //! - `infer/<model>/batch256`: 256 windows in one forward (throughput);
 //! - `infer/default/features`: the feature computation alone.
@@ -85,6 +89,23 @@ fn percentiles() {
         let w = window(3);
         for _ in 0..1000 {
             est.infer(&w).unwrap();
+        }
+        if kind == ModelKind::Default {
+            // Consecutive windows of a drive (each 10 samples on from the
+            // last), as the pipeline feeds them: the fast path reuses the
+            // previous window's first two layers.
+            let ws: Vec<_> = (0..2000).map(|i| window(10 * i)).collect();
+            let mut t: Vec<f64> = (0..20_000)
+                .map(|i| {
+                    let w = &ws[i % ws.len()];
+                    let t0 = std::time::Instant::now();
+                    std::hint::black_box(est.infer(std::hint::black_box(w)).unwrap());
+                    t0.elapsed().as_secs_f64() * 1e6
+                })
+                .collect();
+            t.sort_by(|a, b| a.total_cmp(b));
+            let q = |p: f64| t[((t.len() as f64 * p) as usize).min(t.len() - 1)];
+            println!("infer/default/batch1_streamed latency over {} consecutive windows: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs (threads: {})", t.len(), q(0.5), q(0.99), q(1.0), candle_core::utils::get_num_threads());
         }
         let paths: &[(&str, bool)] = if kind == ModelKind::Default { &[("batch1", false), ("candle_batch1", true)] } else { &[("batch1", false)] };
         for &(label, candle) in paths {

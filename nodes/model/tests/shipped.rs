@@ -111,3 +111,34 @@ fn fast_forward_is_the_same_with_and_without_avx2_fma() {
         }
     }
 }
+
+/// Streaming: on the consecutive windows of a drive the fast path reuses
+/// the previous window's first two layers, and its outputs are bit for bit
+/// those of a full pass (each window after an unrelated one, so that nothing
+/// can be reused), on both instruction sets.
+#[test]
+fn streamed_windows_give_exactly_the_full_pass() {
+    let model = mountnet_model::shipped_model(ModelKind::Default).unwrap();
+    let (mut streamed, mut full) = (FastEquiNet::from_model(&model).unwrap(), FastEquiNet::from_model(&model).unwrap());
+    let (mut inv, mut basis) = (vec![0.0f32; INV_CHANNELS * WINDOW_LEN], vec![0.0f32; BASIS_ROWS * WINDOW_LEN]);
+    let unrelated = vec![0.5f32; INV_CHANNELS * WINDOW_LEN];
+    let windows = windows_of_a_synthetic_drive();
+    for baseline in [false, true] {
+        let before = streamed.streamed();
+        for (w, _, _) in &windows {
+            equivariant_input(&w.data, &mut inv, &mut basis);
+            let (a, b) = if baseline {
+                full.forward_baseline(&unrelated, &basis);
+                (streamed.forward_baseline(&inv, &basis), full.forward_baseline(&inv, &basis))
+            } else {
+                full.forward(&unrelated, &basis);
+                (streamed.forward(&inv, &basis), full.forward(&inv, &basis))
+            };
+            assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "streamed {a:?} vs full {b:?}");
+        }
+        let reused = streamed.streamed() - before;
+        // All but the first window of each segment follow their predecessor.
+        assert!(reused as usize + 5 >= windows.len(), "reused {reused} of {} windows", windows.len());
+    }
+    assert_eq!(full.streamed(), 0);
+}
