@@ -84,9 +84,8 @@ impl ModelArgs {
     /// The pipeline config these options select, and the model it runs
     /// (`None` for `classical`), read once.
     pub fn resolve(&self) -> Result<(PipelineConfig, Option<mountnet_model::weights::Model>), String> {
-        let mut cfg = PipelineConfig::default();
-        cfg.estimator = if self.weights.is_some() { EstimatorKind::Mountnet } else { self.estimator };
-        cfg.model = self.model;
+        let estimator = if self.weights.is_some() { EstimatorKind::Mountnet } else { self.estimator };
+        let mut cfg = PipelineConfig { estimator, model: self.model, ..PipelineConfig::default() };
         cfg.smoother.mode = self.smoother;
         let sm = &mut cfg.smoother;
         sm.memory_s = self.fusion_memory_s.unwrap_or(sm.memory_s);
