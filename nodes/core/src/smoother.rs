@@ -148,7 +148,8 @@ impl Smoother {
         self.k
     }
 
-    /// Re-mounts detected so far (fusion mode).
+    /// Re-mounts so far: detected by the fusion smoother itself, or declared
+    /// by the estimator (`RAW_FLAG_REMOUNT`).
     pub fn changes(&self) -> u32 {
         self.changes
     }

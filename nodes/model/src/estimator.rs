@@ -130,15 +130,16 @@ impl Estimator for MountnetEstimator {
             // Stationary: no information; the smoother holds its estimate.
             return Evidence::default();
         }
+        // A re-mount the classical estimator detected restarts the smoother too.
+        let remount = classical.is_some_and(|c| c.remount);
         let mut ev = match self.infer(&window.data) {
             Ok(v) => self.evidence(v),
             Err(_) => {
                 self.errors += 1;
-                return Evidence::default();
+                return Evidence { remount, ..Evidence::default() };
             }
         };
-        // A re-mount the classical estimator detected restarts the smoother too.
-        ev.remount = classical.is_some_and(|c| c.remount);
+        ev.remount = remount;
         if let Some(Evidence { yaw_rad: Some(psi), confidence, .. }) = classical {
             let w = self.classical_weight * confidence;
             ev.vector = [ev.vector[0] + w * psi.cos(), ev.vector[1] + w * psi.sin()];
