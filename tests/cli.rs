@@ -273,9 +273,25 @@ fn eval_writes_table_json_and_plots() {
     }
     // The same seed gives the same report.
     let d2 = tmpdir("eval2");
-    let out2 = mountnet(&["eval", "--data", root().join("recordings").to_str().unwrap(), "--rotations", "2", "--seed", "7", "--out", d2.to_str().unwrap(), "--no-plots"]);
+    let out2 = mountnet(&["eval", "--data", root().join("recordings").to_str().unwrap(), "--rotations", "2", "--seed", "7", "--out", d2.to_str().unwrap(), "--no-plots", "--traces"]);
     assert!(out2.status.success());
     assert_eq!(std::fs::read(d.join("eval.json")).unwrap(), std::fs::read(d2.join("eval.json")).unwrap());
+    // --traces: every run step by step; the report's smoothed MAE is theirs.
+    let traces: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d2.join("traces.json")).unwrap()).unwrap();
+    let runs = traces["runs"].as_array().unwrap();
+    assert_eq!((runs.len(), traces["change_runs"].as_array().unwrap().len()), (4, 2));
+    let errs: Vec<f64> = runs
+        .iter()
+        .flat_map(|r| r["steps"].as_array().unwrap())
+        .filter_map(|s| Some(wrap(s["yaw_deg"].as_f64()? - s["truth_deg"].as_f64().unwrap()).abs()))
+        .collect();
+    let mae = errs.iter().sum::<f64>() / errs.len() as f64;
+    assert!((mae - report["overall"]["smoothed"]["mae"].as_f64().unwrap()).abs() < 1e-9, "traces give {mae}");
+    for c in traces["change_runs"].as_array().unwrap() {
+        let steps = c["steps"].as_array().unwrap();
+        let (first, last) = (steps[0]["truth_deg"].as_f64().unwrap(), steps[steps.len() - 1]["truth_deg"].as_f64().unwrap());
+        assert!(wrap(first - last).abs() >= 30.0 - 1e-9, "a change run's truth moved by {}", wrap(first - last));
+    }
     std::fs::remove_dir_all(&d).ok();
     std::fs::remove_dir_all(&d2).ok();
 }
