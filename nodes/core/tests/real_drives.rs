@@ -594,6 +594,12 @@ fn remount_about_up_mid_drive_is_detected_and_followed() {
     use mountnet_core::convention::rotate_samples_with_change;
     use mountnet_core::csv_reader::CsvOptions;
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/kitti/2011_10_03_drive_0027_extract.csv");
+    if !path.is_file() {
+        // The project's drives live beside the clone (../shared/data), as in
+        // `mcap_roundtrip.rs`; a checkout without them cannot run this test.
+        eprintln!("note: {} not found, skipped", path.display());
+        return;
+    }
     let s = mountnet_core::mcap_io::read_drive(&path, &CsvOptions::default()).unwrap_or_else(|e| panic!("{e}")).samples;
     let t_change = s[0].t_ns + 230_000_000_000;
     let mut g = s.clone();
