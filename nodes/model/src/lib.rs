@@ -58,18 +58,7 @@ pub fn load_model(cfg: &PipelineConfig, weights: Option<&Path>) -> Result<Model,
 /// `mountnet` with the shipped weights); an
 /// [`mountnet_core::pipeline::EstimatorFactory`].
 pub fn make_estimator(cfg: &PipelineConfig) -> Result<Box<dyn Estimator>, String> {
-    make_estimator_with(cfg, None)
-}
-
-/// [`make_estimator`] with a weights file instead of the shipped model.
-pub fn make_estimator_with(cfg: &PipelineConfig, weights: Option<&Path>) -> Result<Box<dyn Estimator>, String> {
-    make_estimator_full(cfg, weights, estimator::DEFAULT_CLASSICAL_WEIGHT)
-}
-
-/// [`make_estimator_with`] with the weight of the classical evidence next to
-/// the default model's (0 = the network alone).
-pub fn make_estimator_full(cfg: &PipelineConfig, weights: Option<&Path>, classical_weight: f64) -> Result<Box<dyn Estimator>, String> {
-    make_estimator_from(cfg, load_model_for(cfg, weights)?.as_ref(), classical_weight)
+    make_estimator_from(cfg, load_model_for(cfg, None)?.as_ref(), estimator::DEFAULT_CLASSICAL_WEIGHT)
 }
 
 /// The model a config runs, loaded once: `None` for `classical`, else the
@@ -81,8 +70,10 @@ pub fn load_model_for(cfg: &PipelineConfig, weights: Option<&Path>) -> Result<Op
     }
 }
 
-/// [`make_estimator_full`] around a model loaded once (`None` for
-/// `classical`), for callers that build many estimators (one per eval run).
+/// The configured estimator around a model loaded once (`None` for
+/// `classical`; see [`load_model_for`]), with `classical_weight` for the
+/// classical evidence next to the default model's (0 = the network alone).
+/// For callers that build many estimators (one per eval run).
 pub fn make_estimator_from(cfg: &PipelineConfig, model: Option<&Model>, classical_weight: f64) -> Result<Box<dyn Estimator>, String> {
     match (cfg.estimator, model) {
         (EstimatorKind::Classical, _) => mountnet_core::pipeline::make_estimator(cfg),
