@@ -20,17 +20,9 @@ use mountnet_core::pipeline::ModelKind;
 use mountnet_core::window::{CHANNELS, WINDOW_LEN};
 use mountnet_model::estimator::MountnetEstimator;
 use mountnet_model::fast::FastEquiNet;
-use mountnet_model::features::{equivariant_input, paper_input, BASIS_ROWS, INV_CHANNELS};
+use mountnet_model::features::{equivariant_input, paper_input, smooth_window, BASIS_ROWS, INV_CHANNELS};
 use mountnet_model::weights::Net;
 
-fn window(k: usize) -> [[f32; CHANNELS]; WINDOW_LEN] {
-    let mut w = [[0.0f32; CHANNELS]; WINDOW_LEN];
-    for (t, x) in w.iter_mut().enumerate() {
-        let t = (t + k) as f32 * 0.05;
-        *x = [(t * 1.3).sin(), (t * 0.7).cos() * 0.5, 0.3 * (t * 9.0).sin(), 0.01 * (t * 5.0).sin(), -0.02 * t.cos(), 0.1 * (t * 0.3).sin()];
-    }
-    w
-}
 
 fn bench(c: &mut Criterion) {
     for (name, kind) in [("default", ModelKind::Default), ("paper", ModelKind::Paper)] {
@@ -39,7 +31,7 @@ fn bench(c: &mut Criterion) {
             continue;
         };
         let mut est = MountnetEstimator::new(model);
-        let w = window(0);
+        let w = smooth_window(0);
         c.bench_function(&format!("infer/{name}/batch1"), |b| b.iter(|| est.infer(std::hint::black_box(&w)).unwrap()));
         if kind == ModelKind::Default {
             c.bench_function("infer/default/candle_batch1", |b| b.iter(|| est.infer_candle(std::hint::black_box(&w)).unwrap()));
@@ -53,7 +45,7 @@ fn bench(c: &mut Criterion) {
             Net::Paper(net) => {
                 let mut x = vec![0.0f32; n * CHANNELS * WINDOW_LEN];
                 for (i, chunk) in x.chunks_mut(CHANNELS * WINDOW_LEN).enumerate() {
-                    paper_input(&window(i), model.info.gyro_scale, chunk);
+                    paper_input(&smooth_window(i), model.info.gyro_scale, chunk);
                 }
                 let x = Tensor::from_vec(x, (n, CHANNELS, WINDOW_LEN), &Device::Cpu).unwrap();
                 g.bench_function("batch256", |b| b.iter(|| net.forward_t(&x, false).unwrap()));
@@ -62,7 +54,7 @@ fn bench(c: &mut Criterion) {
                 let mut inv = vec![0.0f32; n * INV_CHANNELS * WINDOW_LEN];
                 let mut basis = vec![0.0f32; n * BASIS_ROWS * WINDOW_LEN];
                 for i in 0..n {
-                    equivariant_input(&window(i), &mut inv[i * INV_CHANNELS * WINDOW_LEN..(i + 1) * INV_CHANNELS * WINDOW_LEN], &mut basis[i * BASIS_ROWS * WINDOW_LEN..(i + 1) * BASIS_ROWS * WINDOW_LEN]);
+                    equivariant_input(&smooth_window(i), &mut inv[i * INV_CHANNELS * WINDOW_LEN..(i + 1) * INV_CHANNELS * WINDOW_LEN], &mut basis[i * BASIS_ROWS * WINDOW_LEN..(i + 1) * BASIS_ROWS * WINDOW_LEN]);
                 }
                 let inv = Tensor::from_vec(inv, (n, INV_CHANNELS, WINDOW_LEN), &Device::Cpu).unwrap();
                 let basis = Tensor::from_vec(basis, (n, BASIS_ROWS, WINDOW_LEN), &Device::Cpu).unwrap();
@@ -86,7 +78,7 @@ fn percentiles() {
     for (name, kind) in [("default", ModelKind::Default), ("paper", ModelKind::Paper)] {
         let Ok(model) = mountnet_model::shipped_model(kind) else { continue };
         let mut est = MountnetEstimator::new(model);
-        let w = window(3);
+        let w = smooth_window(3);
         for _ in 0..1000 {
             est.infer(&w).unwrap();
         }
@@ -94,7 +86,7 @@ fn percentiles() {
             // Consecutive windows of a drive (each 10 samples on from the
             // last), as the pipeline feeds them: the fast path reuses the
             // previous window's first two layers.
-            let ws: Vec<_> = (0..2000).map(|i| window(10 * i)).collect();
+            let ws: Vec<_> = (0..2000).map(|i| smooth_window(10 * i)).collect();
             let mut t: Vec<f64> = (0..20_000)
                 .map(|i| {
                     let w = &ws[i % ws.len()];

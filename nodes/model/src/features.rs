@@ -72,7 +72,9 @@ pub fn equivariant_input(w: &WindowData, inv: &mut [f32], basis: &mut [f32]) {
         let (wx, wy, wz) = (x[3] * g, x[4] * g, x[5] * g);
         let p = if t > 0 { &w[t - 1] } else { x };
         let (dx, dy) = (ax - p[0], ay - p[1]);
-        let f = [az, wz, ax.hypot(ay), wx.hypot(wy), ax * wx + ay * wy, ax * wy - ay * wx, dx.hypot(dy), ax * dy - ay * dx, wz.abs()];
+        // Norms as sqrt of the sum of squares: the values are far from
+        // overflow, and `hypot` is a slow library call.
+        let f = [az, wz, (ax * ax + ay * ay).sqrt(), (wx * wx + wy * wy).sqrt(), ax * wx + ay * wy, ax * wy - ay * wx, (dx * dx + dy * dy).sqrt(), ax * dy - ay * dx, wz.abs()];
         for (c, v) in f.iter().enumerate() {
             inv[c * n + t] = *v;
         }
@@ -86,6 +88,18 @@ pub fn equivariant_input(w: &WindowData, inv: &mut [f32], basis: &mut [f32]) {
         basis[2 * BASIS * n + t] = cx * cx - cy * cy;
         basis[(2 * BASIS + 1) * n + t] = 2.0 * cx * cy;
     }
+}
+
+/// A smooth synthetic window starting `k` samples into a made-up drive, for
+/// benchmarks: `smooth_window(k + 10)` is `smooth_window(k)` moved on by one
+/// step, as the pipeline's consecutive windows are.
+pub fn smooth_window(k: usize) -> WindowData {
+    let mut w = [[0.0f32; CHANNELS]; WINDOW_LEN];
+    for (t, x) in w.iter_mut().enumerate() {
+        let t = (t + k) as f32 * 0.05;
+        *x = [(t * 1.3).sin(), (t * 0.7).cos() * 0.5, 0.3 * (t * 9.0).sin(), 0.01 * (t * 5.0).sin(), -0.02 * t.cos(), 0.1 * (t * 0.3).sin()];
+    }
+    w
 }
 
 #[cfg(test)]
