@@ -72,6 +72,35 @@ pub struct ClassicalConfig {
     /// Without turn evidence, the axis is given a sign only when the vertical
     /// evidence's vote (its component along the axis over its σ) exceeds this.
     pub vertical_min_vote: f64,
+    /// Which statistics give the estimate: `turns` (the turn, straight-axis
+    /// and vertical statistics above; the default), `kinematic` (the
+    /// least-squares fit of [`Kinematic`]) or `both` (fused).
+    pub method: ClassicalMethod,
+    /// Kinematic method: length of a segment over which the forward
+    /// acceleration is integrated into a speed (with its own unknown start
+    /// speed), seconds of driving.
+    pub kinematic_segment_s: f64,
+    /// Kinematic method: the forward sign needs the fitted mean speed to be
+    /// positive by this many σ.
+    pub kinematic_min_vote: f64,
+    /// Method `both`: the two estimates are fused when they differ by less
+    /// than this many σ (of both); beyond, the kinematic one is used alone.
+    pub kinematic_gate_sigmas: f64,
+}
+
+/// Which statistics the classical estimator uses; see [`ClassicalConfig::method`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ClassicalMethod {
+    /// Turn, straight-axis and vertical statistics, fused (the default).
+    #[default]
+    Turns,
+    /// The kinematic least-squares fit ([`Kinematic`]).
+    Kinematic,
+    /// Both, fused by inverse variance where their signs agree; where they
+    /// do not, the one with the stronger sign vote (opt-in: see the README,
+    /// "Kinematic fit").
+    Both,
 }
 
 impl Default for ClassicalConfig {
@@ -90,6 +119,10 @@ impl Default for ClassicalConfig {
             vertical_lowpass_s: 0.5,
             vertical_correlation_steps: 0.0,
             vertical_min_vote: 3.0,
+            method: ClassicalMethod::Turns,
+            kinematic_segment_s: 5.0,
+            kinematic_min_vote: 3.0,
+            kinematic_gate_sigmas: 5.0,
         }
     }
 }
@@ -109,16 +142,19 @@ struct Stats {
     v: [f64; 2],
     /// Σ b bᵀ (xx, xy, yy) over the steps' vertical evidence b, for its variance.
     vm: [f64; 3],
+    /// The kinematic least-squares statistics.
+    kin: Kinematic,
 }
 
 impl Stats {
     /// Add the fresh samples of a window and their band-passed (a_z, ω_x, ω_y).
-    fn add(&mut self, fresh: &[[f32; 6]], band: &[[f64; 3]], memory_s: f64, straight: f64) {
+    fn add(&mut self, fresh: &[[f32; 6]], band: &[[f64; 3]], memory_s: f64, straight: f64, kin_segment: usize) {
         let lambda = (-(fresh.len() as f64 * 0.05) / memory_s).exp();
         for v in self.c.iter_mut().chain(&mut self.m).chain(&mut self.s1).chain(&mut self.s2).chain(&mut self.v).chain(&mut self.vm) {
             *v *= lambda;
         }
         self.n_s *= lambda;
+        self.kin.forget(lambda);
         // The step's vertical evidence, and its outer product: the
         // band-passed signals are correlated over seconds, so the variance is
         // estimated from the scatter of whole steps, not of samples.
@@ -132,6 +168,7 @@ impl Stats {
             let (ax, ay, wz) = (s[0] as f64, s[1] as f64, s[5] as f64);
             self.c[0] += ax * wz;
             self.c[1] += ay * wz;
+            self.kin.push(ax, ay, wz, kin_segment);
             let w2 = wz * wz;
             self.m[0] += w2 * ax * ax;
             self.m[1] += w2 * ax * ay;
@@ -204,6 +241,29 @@ impl Stats {
     /// the sign of the straight-driving axis was voted, infinity when the
     /// turn estimate alone gave it (its variance then covers the sign).
     fn estimate_with_vote(&self, cfg: &ClassicalConfig) -> Option<(f64, f64, f64)> {
+        match cfg.method {
+            ClassicalMethod::Turns => self.turns_estimate(cfg),
+            ClassicalMethod::Kinematic => self.kin.estimate(cfg),
+            ClassicalMethod::Both => match (self.turns_estimate(cfg), self.kin.estimate(cfg)) {
+                // Fused where they agree within their σ. Where they do not, the
+                // kinematic fit wins: its model holds the turn statistics'
+                // one (a_long uncorrelated with the yaw rate) as a special case.
+                (Some(t), Some(k)) if wrap_pi(t.0 - k.0).abs() <= std::f64::consts::FRAC_PI_2 => {
+                    if wrap_pi(t.0 - k.0).abs() > cfg.kinematic_gate_sigmas * (t.1 + k.1).sqrt() {
+                        return Some(k);
+                    }
+                    let (psi, var) = fuse((t.0, t.1), (k.0, k.1));
+                    Some((psi, var, t.2.max(k.2)))
+                }
+                // Opposite signs: the stronger vote.
+                (Some(t), Some(k)) => Some(if t.2 >= k.2 { t } else { k }),
+                (t, k) => t.or(k),
+            },
+        }
+    }
+
+    /// The turn, straight-axis and vertical statistics' estimate, with its vote.
+    fn turns_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64, f64)> {
         let turn = self.turn_estimate(cfg).filter(|(_, var)| var.sqrt() <= cfg.min_turn_sigma_deg.to_radians());
         let vertical = self.vertical_estimate(cfg);
         let Some((axis, var_a)) = self.axis_estimate(cfg) else { return turn.map(|(psi, var)| (psi, var, f64::INFINITY)) };
@@ -218,6 +278,133 @@ impl Stats {
         let agrees = |e: &(f64, f64)| wrap_pi(e.0 - cand).abs() <= std::f64::consts::FRAC_PI_2;
         let (psi, var) = [turn, vertical].into_iter().flatten().filter(agrees).fold((cand, var_a), fuse);
         Some((psi, var, z.abs()))
+    }
+}
+
+/// The kinematic least-squares fit of the mounting.
+///
+/// In the vehicle's frame a car's horizontal specific force is
+/// a_long = ṡ and a_lat = s·ω_z, with s the speed. Integrating the forward
+/// component over a segment gives s = s₀ + ∫ a_long, with s₀ unknown. For a
+/// trial forward axis u (lateral axis l = R90·u) the residual of every sample
+/// is r = l·a_h − (s₀ + u·A)·ω_z, with A = ∫ a_h over the segment so far. It
+/// is linear in (u_x, u_y, s₀): r = g·(u_x, u_y, s₀) with
+/// g = (a_y − ω_z·A_x, −a_x − ω_z·A_y, −ω_z). So Σ r² is a quadratic form;
+/// each segment's s₀ is eliminated (a Schur complement), the 2×2 forms are
+/// summed over segments, and the mounting is the eigenvector of the least
+/// eigenvalue. Driving straight (ω_z = 0) this asks that a_h has no lateral
+/// part, the straight-axis statistic; in turns, that the lateral force is the
+/// speed the forward force integrates to times the yaw rate, so a forward
+/// acceleration in a curve (which biases the turn statistic Σ a_h·ω_z) fits
+/// only along the forward axis. The sign: the fit is the same for −u with
+/// −s₀, and the speed must be positive.
+#[derive(Clone, Debug, Default)]
+struct Kinematic {
+    /// Closed segments: Σ of the 2×2 forms (xx, xy, yy), the sign statistic
+    /// Σ (Q₂₂·Ā − Q₂,₀₁) whose dot product with u is Σ Q₂₂·(mean speed), Σ Q₂₂
+    /// (Σ ω_z²), and samples.
+    q: [f64; 3],
+    v: [f64; 2],
+    w2: f64,
+    n: f64,
+    /// The open segment: A, samples, Σ g gᵀ (00, 01, 02, 11, 12, 22), Σ A.
+    a: [f64; 2],
+    len: usize,
+    g: [f64; 6],
+    a_sum: [f64; 2],
+}
+
+impl Kinematic {
+    /// Seconds per sample (20 Hz).
+    const DT: f64 = 0.05;
+
+    fn forget(&mut self, lambda: f64) {
+        for v in self.q.iter_mut().chain(&mut self.v) {
+            *v *= lambda;
+        }
+        self.w2 *= lambda;
+        self.n *= lambda;
+    }
+
+    /// One levelled sample; `segment` samples close a segment.
+    fn push(&mut self, ax: f64, ay: f64, wz: f64, segment: usize) {
+        self.a[0] += ax * Self::DT;
+        self.a[1] += ay * Self::DT;
+        let g = [ay - wz * self.a[0], -ax - wz * self.a[1], -wz];
+        let o = [g[0] * g[0], g[0] * g[1], g[0] * g[2], g[1] * g[1], g[1] * g[2], g[2] * g[2]];
+        for (s, v) in self.g.iter_mut().zip(o) {
+            *s += v;
+        }
+        self.a_sum[0] += self.a[0];
+        self.a_sum[1] += self.a[1];
+        self.len += 1;
+        if self.len >= segment.max(2) {
+            self.close();
+        }
+    }
+
+    /// The open segment's 2×2 form (s₀ eliminated), sign statistic and Σ ω_z².
+    fn open_parts(&self) -> ([f64; 3], [f64; 2], f64) {
+        let [g00, g01, g02, g11, g12, g22] = self.g;
+        if self.len == 0 {
+            return ([0.0; 3], [0.0; 2], 0.0);
+        }
+        if g22 <= 1e-12 {
+            return ([g00, g01, g11], [0.0; 2], 0.0);
+        }
+        let n = self.len as f64;
+        let q = [g00 - g02 * g02 / g22, g01 - g02 * g12 / g22, g11 - g12 * g12 / g22];
+        let v = [g22 * self.a_sum[0] / n - g02, g22 * self.a_sum[1] / n - g12];
+        (q, v, g22)
+    }
+
+    /// Close the open segment (at its length, or at a gap in the data).
+    fn close(&mut self) {
+        let (q, v, w2) = self.open_parts();
+        for (s, x) in self.q.iter_mut().zip(q) {
+            *s += x;
+        }
+        self.v[0] += v[0];
+        self.v[1] += v[1];
+        self.w2 += w2;
+        self.n += self.len as f64;
+        self.a = [0.0; 2];
+        self.len = 0;
+        self.g = [0.0; 6];
+        self.a_sum = [0.0; 2];
+    }
+
+    /// Forward angle, its variance (rad²) and the sign's vote (the fitted
+    /// mean speed over its σ); none before the sign is voted.
+    fn estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64, f64)> {
+        let (oq, ov, ow2) = self.open_parts();
+        let q = [self.q[0] + oq[0], self.q[1] + oq[1], self.q[2] + oq[2]];
+        let v = [self.v[0] + ov[0], self.v[1] + ov[1]];
+        let (w2, n) = (self.w2 + ow2, self.n + self.len as f64);
+        if n < 20.0 || w2 <= 1e-9 {
+            return None;
+        }
+        // Eigen-decomposition of [[q0, q1], [q1, q2]].
+        let (tr, det) = (q[0] + q[2], q[0] * q[2] - q[1] * q[1]);
+        let disc = (tr * tr / 4.0 - det).max(0.0).sqrt();
+        let (l0, l1) = ((tr / 2.0 - disc).max(0.0), tr / 2.0 + disc);
+        if l1 - l0 <= 1e-12 {
+            return None;
+        }
+        // The least eigenvalue's eigenvector is perpendicular to the largest's.
+        let theta = 0.5 * (2.0 * q[1]).atan2(q[0] - q[2]) + std::f64::consts::FRAC_PI_2;
+        let (mut ux, mut uy) = (theta.cos(), theta.sin());
+        let mut speed = (ux * v[0] + uy * v[1]) / w2;
+        if speed < 0.0 {
+            (ux, uy, speed) = (-ux, -uy, -speed);
+        }
+        // Residual variance per sample, and the σ of the mean speed from it.
+        let sigma2 = cfg.correlation_samples * l0 / n;
+        let vote = speed / (sigma2 / w2).sqrt().max(1e-9);
+        if vote < cfg.kinematic_min_vote {
+            return None;
+        }
+        Some((uy.atan2(ux), sigma2 / (l1 - l0), vote))
     }
 }
 
@@ -337,12 +524,14 @@ pub struct Classical {
     band_out: [[f64; 3]; WINDOW_LEN],
     disagree: u32,
     changes: u32,
+    /// Data segment of the last moving window.
+    segment: Option<u32>,
 }
 
 impl Classical {
     /// A fresh estimator.
     pub fn new(cfg: ClassicalConfig) -> Self {
-        Classical { cfg, long: Stats::default(), short: Stats::default(), band: BandPass::default(), band_out: [[0.0; 3]; WINDOW_LEN], disagree: 0, changes: 0 }
+        Classical { cfg, long: Stats::default(), short: Stats::default(), band: BandPass::default(), band_out: [[0.0; 3]; WINDOW_LEN], disagree: 0, changes: 0, segment: None }
     }
 
     /// The fused long-term estimate: angle and variance (rad²).
@@ -392,8 +581,15 @@ impl Estimator for Classical {
         let mut remount = false;
         if moving {
             let (fresh, band) = (window.fresh(), &self.band_out[..n]);
-            self.long.add(fresh, band, self.cfg.memory_s, self.cfg.straight_rad_s);
-            self.short.add(fresh, band, self.cfg.change_memory_s, self.cfg.straight_rad_s);
+            let seg = (self.cfg.kinematic_segment_s * 20.0).round() as usize;
+            if self.segment != Some(window.segment) {
+                // A gap in the data: the integrated speed starts again.
+                self.long.kin.close();
+                self.short.kin.close();
+                self.segment = Some(window.segment);
+            }
+            self.long.add(fresh, band, self.cfg.memory_s, self.cfg.straight_rad_s, seg);
+            self.short.add(fresh, band, self.cfg.change_memory_s, self.cfg.straight_rad_s, seg);
             remount = self.check_change();
         }
         match self.estimate() {

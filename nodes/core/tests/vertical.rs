@@ -4,10 +4,13 @@
 //! pitch rate and vertical force (a_z = v·q) still say which way is forward.
 
 use mountnet_core::convention::angle_diff_deg;
-use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator};
-use mountnet_core::window::{Window, STEP_LEN, WINDOW_LEN};
+use mountnet_core::estimator::ClassicalConfig;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+#[path = "support/run_classical.rs"]
+mod run_classical;
+use run_classical::run;
 
 /// Levelled 20 Hz samples of a straight drive at 20 m/s over a road
 /// z(x) = A sin(2πx/λ), with the sensor turned by `psi_deg`, plus noise.
@@ -37,18 +40,6 @@ fn straight_hilly_drive(psi_deg: f64, seconds: f64, seed: u64) -> Vec<[f32; 6]> 
         .collect()
 }
 
-/// The estimator's last estimate (degrees) after the whole drive.
-fn run(cfg: ClassicalConfig, samples: &[[f32; 6]]) -> Option<f64> {
-    let mut est = Classical::new(cfg);
-    let mut w = Window::default();
-    let mut last = None;
-    for end in (WINDOW_LEN..=samples.len()).step_by(STEP_LEN) {
-        w.data.copy_from_slice(&samples[end - WINDOW_LEN..end]);
-        w.new_samples = if end == WINDOW_LEN { WINDOW_LEN } else { STEP_LEN };
-        last = est.update(&w, true).yaw_rad.map(f64::to_degrees);
-    }
-    last
-}
 
 #[test]
 fn vertical_curvature_finds_forward_on_a_straight_hilly_road() {
