@@ -73,8 +73,9 @@ pub struct ClassicalConfig {
     /// evidence's vote (its component along the axis over its σ) exceeds this.
     pub vertical_min_vote: f64,
     /// Which statistics give the estimate: `turns` (the turn, straight-axis
-    /// and vertical statistics above; the default), `kinematic` (the
-    /// least-squares fit of [`Kinematic`]) or `both` (fused).
+    /// and vertical statistics above; the default), `kinematic` (a
+    /// least-squares fit of a_lat = speed × yaw rate, the speed integrated
+    /// from a_long) or `both` (fused).  See [`ClassicalMethod`].
     pub method: ClassicalMethod,
     /// Kinematic method: length of a segment over which the forward
     /// acceleration is integrated into a speed (with its own unknown start
@@ -95,7 +96,9 @@ pub enum ClassicalMethod {
     /// Turn, straight-axis and vertical statistics, fused (the default).
     #[default]
     Turns,
-    /// The kinematic least-squares fit ([`Kinematic`]).
+    /// The kinematic least-squares fit: a_long = ṡ and a_lat = s·ω_z, with
+    /// the speed s integrated from a_long over segments, each with its own
+    /// unknown start speed; the sign makes the fitted speed positive.
     Kinematic,
     /// Both, fused by inverse variance where their signs agree; where they
     /// do not, the one with the stronger sign vote (opt-in: see the README,
@@ -148,7 +151,8 @@ struct Stats {
 
 impl Stats {
     /// Add the fresh samples of a window and their band-passed (a_z, ω_x, ω_y).
-    fn add(&mut self, fresh: &[[f32; 6]], band: &[[f64; 3]], memory_s: f64, straight: f64, kin_segment: usize) {
+    /// `kin_segment`: samples per kinematic segment, or none when the kinematic fit is not used.
+    fn add(&mut self, fresh: &[[f32; 6]], band: &[[f64; 3]], memory_s: f64, straight: f64, kin_segment: Option<usize>) {
         let lambda = (-(fresh.len() as f64 * 0.05) / memory_s).exp();
         for v in self.c.iter_mut().chain(&mut self.m).chain(&mut self.s1).chain(&mut self.s2).chain(&mut self.v).chain(&mut self.vm) {
             *v *= lambda;
@@ -168,7 +172,9 @@ impl Stats {
             let (ax, ay, wz) = (s[0] as f64, s[1] as f64, s[5] as f64);
             self.c[0] += ax * wz;
             self.c[1] += ay * wz;
-            self.kin.push(ax, ay, wz, kin_segment);
+            if let Some(seg) = kin_segment {
+                self.kin.push(ax, ay, wz, seg);
+            }
             let w2 = wz * wz;
             self.m[0] += w2 * ax * ax;
             self.m[1] += w2 * ax * ay;
@@ -581,7 +587,7 @@ impl Estimator for Classical {
         let mut remount = false;
         if moving {
             let (fresh, band) = (window.fresh(), &self.band_out[..n]);
-            let seg = (self.cfg.kinematic_segment_s * 20.0).round() as usize;
+            let seg = (self.cfg.method != ClassicalMethod::Turns).then(|| (self.cfg.kinematic_segment_s * 20.0).round() as usize);
             if self.segment != Some(window.segment) {
                 // A gap in the data: the integrated speed starts again.
                 self.long.kin.close();
