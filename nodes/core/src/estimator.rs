@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::convention::wrap_pi;
+use crate::preprocess::OUTPUT_RATE_HZ;
 use crate::window::{Window, WINDOW_LEN};
 
 /// What an estimator says after one window.
@@ -221,14 +222,10 @@ impl Stats {
         let cxx = self.s2[0] / n - mx * mx;
         let cxy = self.s2[1] / n - mx * my;
         let cyy = self.s2[2] / n - my * my;
-        let tr = cxx + cyy;
-        let det = cxx * cyy - cxy * cxy;
-        let disc = (tr * tr / 4.0 - det).max(0.0).sqrt();
-        let (l1, l2) = (tr / 2.0 + disc, (tr / 2.0 - disc).max(0.0));
+        let (l2, l1, theta) = sym2_eigen([cxx, cxy, cyy]);
         if l1 - l2 <= 1e-12 {
             return None;
         }
-        let theta = 0.5 * (2.0 * cxy).atan2(cxx - cyy);
         let var = cfg.correlation_samples * l1 * l2 / (n * (l1 - l2).powi(2));
         Some((theta, var))
     }
@@ -321,8 +318,8 @@ struct Kinematic {
 }
 
 impl Kinematic {
-    /// Seconds per sample (20 Hz).
-    const DT: f64 = 0.05;
+    /// Seconds per sample.
+    const DT: f64 = 1.0 / OUTPUT_RATE_HZ;
 
     fn forget(&mut self, lambda: f64) {
         for v in self.q.iter_mut().chain(&mut self.v) {
@@ -390,15 +387,12 @@ impl Kinematic {
         if n < 20.0 || w2 <= 1e-9 {
             return None;
         }
-        // Eigen-decomposition of [[q0, q1], [q1, q2]].
-        let (tr, det) = (q[0] + q[2], q[0] * q[2] - q[1] * q[1]);
-        let disc = (tr * tr / 4.0 - det).max(0.0).sqrt();
-        let (l0, l1) = ((tr / 2.0 - disc).max(0.0), tr / 2.0 + disc);
+        let (l0, l1, theta_big) = sym2_eigen(q);
         if l1 - l0 <= 1e-12 {
             return None;
         }
         // The least eigenvalue's eigenvector is perpendicular to the largest's.
-        let theta = 0.5 * (2.0 * q[1]).atan2(q[0] - q[2]) + std::f64::consts::FRAC_PI_2;
+        let theta = theta_big + std::f64::consts::FRAC_PI_2;
         let (mut ux, mut uy) = (theta.cos(), theta.sin());
         let mut speed = (ux * v[0] + uy * v[1]) / w2;
         if speed < 0.0 {
@@ -412,6 +406,15 @@ impl Kinematic {
         }
         Some((uy.atan2(ux), sigma2 / (l1 - l0), vote))
     }
+}
+
+/// Eigen-decomposition of the symmetric 2×2 matrix (xx, xy, yy): the least
+/// eigenvalue (at least 0), the largest, and the angle of the largest's
+/// eigenvector (mod π).
+fn sym2_eigen([xx, xy, yy]: [f64; 3]) -> (f64, f64, f64) {
+    let (tr, det) = (xx + yy, xx * yy - xy * xy);
+    let disc = (tr * tr / 4.0 - det).max(0.0).sqrt();
+    ((tr / 2.0 - disc).max(0.0), tr / 2.0 + disc, 0.5 * (2.0 * xy).atan2(xx - yy))
 }
 
 /// The direction of a sum of horizontal vectors `c` and the variance of that
@@ -587,7 +590,7 @@ impl Estimator for Classical {
         let mut remount = false;
         if moving {
             let (fresh, band) = (window.fresh(), &self.band_out[..n]);
-            let seg = (self.cfg.method != ClassicalMethod::Turns).then(|| (self.cfg.kinematic_segment_s * 20.0).round() as usize);
+            let seg = (self.cfg.method != ClassicalMethod::Turns).then(|| (self.cfg.kinematic_segment_s * OUTPUT_RATE_HZ).round() as usize);
             if self.segment != Some(window.segment) {
                 // A gap in the data: the integrated speed starts again.
                 self.long.kin.close();
