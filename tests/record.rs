@@ -292,7 +292,11 @@ fn a_recorder_killed_mid_run_leaves_a_recoverable_file() {
         published.saturating_sub(raw) as f64 / rate
     );
     assert!(raw >= bound, "recovered {raw} /imu/raw messages, fewer than the {bound} published up to 1 s before the kill");
-    assert!(raw <= published + 8, "recovered {raw} /imu/raw messages, more than were published ({published})");
+    // The test sees acquire's start line late when the machine is loaded, which
+    // makes `published` an underestimate by that delay: allow 0.25 s of it. The
+    // sample-by-sample comparison below catches any duplicate exactly.
+    let published_late = ((at_kill + 0.25) * rate).ceil() as u64;
+    assert!(raw <= published_late, "recovered {raw} /imu/raw messages, more than were published ({published}, {published_late} if the start line was seen 0.25 s late)");
     for topic in ["/imu/level", "/yaw/raw", "/yaw/estimate", "/health"] {
         assert!(count(&v, topic) > 0, "{topic}: nothing recovered: {}", v["topics"]);
     }

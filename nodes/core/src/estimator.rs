@@ -74,9 +74,9 @@ pub struct ClassicalConfig {
     /// evidence's vote (its component along the axis over its σ) exceeds this.
     pub vertical_min_vote: f64,
     /// Which statistics give the estimate: `turns` (the turn, straight-axis
-    /// and vertical statistics above; the default), `kinematic` (a
-    /// least-squares fit of a_lat = speed × yaw rate, the speed integrated
-    /// from a_long) or `both` (fused).  See [`ClassicalMethod`].
+    /// and vertical statistics above), `kinematic` (a least-squares fit of
+    /// a_lat = speed × yaw rate, the speed integrated from a_long) or `both`
+    /// (fused; the default).  See [`ClassicalMethod`].
     pub method: ClassicalMethod,
     /// Kinematic method: length of a segment over which the forward
     /// acceleration is integrated into a speed (with its own unknown start
@@ -88,22 +88,42 @@ pub struct ClassicalConfig {
     /// Method `both`: the two estimates are fused when they differ by less
     /// than this many σ (of both); beyond, the kinematic one is used alone.
     pub kinematic_gate_sigmas: f64,
+    /// Kinematic method: give each segment its own constant lateral force
+    /// (eliminated like its start speed), so that a lateral accelerometer
+    /// bias and a yaw-rate bias do not fit as a speed.
+    pub kinematic_bias: bool,
+    /// Low-pass the samples that enter the turn, straight-axis and
+    /// kinematic statistics with a causal moving average of this length,
+    /// seconds (0 = off; at most 5; default 0.5).  Vehicle dynamics are
+    /// below 1 Hz; an idling engine shakes the box at several Hz, with a
+    /// lateral force and a yaw rate that are correlated, which the
+    /// kinematic fit reads as a speed and the turn statistic as a turn.
+    pub lowpass_s: f64,
+    /// No turn estimate until the statistics hold this much turning (samples
+    /// with |yaw rate| ≥ `straight_rad_s`), seconds of driving: sensor noise
+    /// alone, which the low-pass correlates, must not give a direction.
+    pub min_turning_s: f64,
+}
+
+/// Samples in the moving average of [`ClassicalConfig::lowpass_s`].
+fn lowpass_len(length_s: f64) -> usize {
+    ((length_s * OUTPUT_RATE_HZ).round() as usize).clamp(1, WINDOW_LEN)
 }
 
 /// Which statistics the classical estimator uses; see [`ClassicalConfig::method`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ClassicalMethod {
-    /// Turn, straight-axis and vertical statistics, fused (the default).
-    #[default]
+    /// Turn, straight-axis and vertical statistics, fused.
     Turns,
     /// The kinematic least-squares fit: a_long = ṡ and a_lat = s·ω_z, with
     /// the speed s integrated from a_long over segments, each with its own
     /// unknown start speed; the sign makes the fitted speed positive.
     Kinematic,
     /// Both, fused by inverse variance where their signs agree; where they
-    /// do not, the one with the stronger sign vote (opt-in: see the README,
+    /// do not, the one with the stronger sign vote (the default: see the README,
     /// "Kinematic fit").
+    #[default]
     Both,
 }
 
@@ -123,10 +143,13 @@ impl Default for ClassicalConfig {
             vertical_lowpass_s: 0.5,
             vertical_correlation_steps: 0.0,
             vertical_min_vote: 3.0,
-            method: ClassicalMethod::Turns,
+            method: ClassicalMethod::Both,
             kinematic_segment_s: 5.0,
             kinematic_min_vote: 3.0,
             kinematic_gate_sigmas: 5.0,
+            kinematic_bias: true,
+            lowpass_s: 0.5,
+            min_turning_s: 8.0,
         }
     }
 }
@@ -140,6 +163,8 @@ struct Stats {
     m: [f64; 3],
     /// Straight driving: count, Σ a_h, Σ a_h a_hᵀ.
     n_s: f64,
+    /// Turning: count of samples with |ω_z| ≥ the straight threshold.
+    n_t: f64,
     s1: [f64; 2],
     s2: [f64; 3],
     /// Σ a_z ω_h over the band-passed signals (points to the vehicle's right).
@@ -153,12 +178,13 @@ struct Stats {
 impl Stats {
     /// Add the fresh samples of a window and their band-passed (a_z, ω_x, ω_y).
     /// `kin_segment`: samples per kinematic segment, or none when the kinematic fit is not used.
-    fn add(&mut self, fresh: &[[f32; 6]], band: &[[f64; 3]], memory_s: f64, straight: f64, kin_segment: Option<usize>) {
+    fn add(&mut self, fresh: &[[f32; 6]], band: &[[f64; 3]], memory_s: f64, straight: f64, kin_segment: Option<usize>, kin_bias: bool) {
         let lambda = (-(fresh.len() as f64 * 0.05) / memory_s).exp();
         for v in self.c.iter_mut().chain(&mut self.m).chain(&mut self.s1).chain(&mut self.s2).chain(&mut self.v).chain(&mut self.vm) {
             *v *= lambda;
         }
         self.n_s *= lambda;
+        self.n_t *= lambda;
         self.kin.forget(lambda);
         // The step's vertical evidence, and its outer product: the
         // band-passed signals are correlated over seconds, so the variance is
@@ -174,7 +200,7 @@ impl Stats {
             self.c[0] += ax * wz;
             self.c[1] += ay * wz;
             if let Some(seg) = kin_segment {
-                self.kin.push(ax, ay, wz, seg);
+                self.kin.push(ax, ay, wz, seg, kin_bias);
             }
             let w2 = wz * wz;
             self.m[0] += w2 * ax * ax;
@@ -187,6 +213,8 @@ impl Stats {
                 self.s2[0] += ax * ax;
                 self.s2[1] += ax * ay;
                 self.s2[2] += ay * ay;
+            } else {
+                self.n_t += 1.0;
             }
         }
     }
@@ -196,6 +224,9 @@ impl Stats {
     /// Σ a_h ω_z points to the vehicle's left (a_lat = v·ω_z), so forward is
     /// that direction turned by −90°.
     fn turn_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
+        if self.n_t < cfg.min_turning_s * OUTPUT_RATE_HZ {
+            return None;
+        }
         direction_estimate(self.c, self.m, cfg.correlation_samples).map(|(lat, var)| (wrap_pi(lat - std::f64::consts::FRAC_PI_2), var))
     }
 
@@ -301,6 +332,13 @@ impl Stats {
 /// acceleration in a curve (which biases the turn statistic Σ a_h·ω_z) fits
 /// only along the forward axis. The sign: the fit is the same for −u with
 /// −s₀, and the speed must be positive.
+///
+/// With [`ClassicalConfig::kinematic_bias`] each segment also has its own
+/// constant lateral force c: r = l·a_h − c − (s₀ + u·A)·ω_z, so g gains a
+/// fourth component −1 and both s₀ and c are eliminated. A lateral
+/// accelerometer bias (or levelling error) and a yaw-rate bias then no
+/// longer fit as a speed (c = s·ω₀), and only the yaw rate's variation
+/// within a segment informs the speed and its sign.
 #[derive(Clone, Debug, Default)]
 struct Kinematic {
     /// Closed segments: Σ of the 2×2 forms (xx, xy, yy), the sign statistic
@@ -310,11 +348,15 @@ struct Kinematic {
     v: [f64; 2],
     w2: f64,
     n: f64,
-    /// The open segment: A, samples, Σ g gᵀ (00, 01, 02, 11, 12, 22), Σ A.
+    /// The open segment: A, samples, Σ g gᵀ (00, 01, 02, 11, 12, 22), Σ g
+    /// (the sums against the bias's constant −1), Σ A.
     a: [f64; 2],
     len: usize,
     g: [f64; 6],
+    g_sum: [f64; 3],
     a_sum: [f64; 2],
+    /// Whether each segment has its own lateral bias.
+    bias: bool,
 }
 
 impl Kinematic {
@@ -330,12 +372,16 @@ impl Kinematic {
     }
 
     /// One levelled sample; `segment` samples close a segment.
-    fn push(&mut self, ax: f64, ay: f64, wz: f64, segment: usize) {
+    fn push(&mut self, ax: f64, ay: f64, wz: f64, segment: usize, bias: bool) {
+        self.bias = bias;
         self.a[0] += ax * Self::DT;
         self.a[1] += ay * Self::DT;
         let g = [ay - wz * self.a[0], -ax - wz * self.a[1], -wz];
         let o = [g[0] * g[0], g[0] * g[1], g[0] * g[2], g[1] * g[1], g[1] * g[2], g[2] * g[2]];
         for (s, v) in self.g.iter_mut().zip(o) {
+            *s += v;
+        }
+        for (s, v) in self.g_sum.iter_mut().zip(g) {
             *s += v;
         }
         self.a_sum[0] += self.a[0];
@@ -346,18 +392,38 @@ impl Kinematic {
         }
     }
 
-    /// The open segment's 2×2 form (s₀ eliminated), sign statistic and Σ ω_z².
+    /// The open segment's 2×2 form (s₀, and with the bias c, eliminated),
+    /// sign statistic and the weight of its speed (Σ ω_z², or with the bias
+    /// n·var ω_z).
     fn open_parts(&self) -> ([f64; 3], [f64; 2], f64) {
         let [g00, g01, g02, g11, g12, g22] = self.g;
         if self.len == 0 {
             return ([0.0; 3], [0.0; 2], 0.0);
         }
+        let n = self.len as f64;
+        let mean_a = [self.a_sum[0] / n, self.a_sum[1] / n];
+        if self.bias {
+            // Nuisance block [[g22, g23], [g23, g33]] for (s₀, c); g·3 = −Σ g·.
+            let ([s0, s1, s2], g33) = (self.g_sum, n);
+            let (g03, g13, g23) = (-s0, -s1, -s2);
+            let w = g22 - g23 * g23 / g33;
+            if w <= 1e-12 {
+                // The yaw rate is constant in the segment: s₀ and c are one
+                // unknown, eliminated together as c; no speed information.
+                return ([g00 - g03 * g03 / g33, g01 - g03 * g13 / g33, g11 - g13 * g13 / g33], [0.0; 2], 0.0);
+            }
+            let det = g22 * g33 - g23 * g23;
+            // K = N⁻¹·Gᵀ₁₂: row 0 gives s₀(u) = −K₀·u, row 1 c(u) = −K₁·u.
+            let k0 = [(g33 * g02 - g23 * g03) / det, (g33 * g12 - g23 * g13) / det];
+            let k1 = [(g22 * g03 - g23 * g02) / det, (g22 * g13 - g23 * g12) / det];
+            let q = [g00 - (g02 * k0[0] + g03 * k1[0]), g01 - (g02 * k0[1] + g03 * k1[1]), g11 - (g12 * k0[1] + g13 * k1[1])];
+            return (q, [w * (mean_a[0] - k0[0]), w * (mean_a[1] - k0[1])], w);
+        }
         if g22 <= 1e-12 {
             return ([g00, g01, g11], [0.0; 2], 0.0);
         }
-        let n = self.len as f64;
         let q = [g00 - g02 * g02 / g22, g01 - g02 * g12 / g22, g11 - g12 * g12 / g22];
-        let v = [g22 * self.a_sum[0] / n - g02, g22 * self.a_sum[1] / n - g12];
+        let v = [g22 * mean_a[0] - g02, g22 * mean_a[1] - g12];
         (q, v, g22)
     }
 
@@ -374,6 +440,7 @@ impl Kinematic {
         self.a = [0.0; 2];
         self.len = 0;
         self.g = [0.0; 6];
+        self.g_sum = [0.0; 3];
         self.a_sum = [0.0; 2];
     }
 
@@ -506,6 +573,33 @@ fn box_mean<const N: usize>(ring: &[[f64; 3]; N], end: usize, len: usize) -> [f6
     m
 }
 
+/// The window's fresh samples through a causal moving average of
+/// `length_s` seconds (shorter where the window has fewer samples before
+/// them), written to `out`.
+fn lowpass<'a>(w: &Window, length_s: f64, out: &'a mut [[f32; 6]; WINDOW_LEN]) -> &'a [[f32; 6]] {
+    let len = lowpass_len(length_s);
+    let first = WINDOW_LEN - w.new_samples;
+    let mut sum = [0.0f64; 6];
+    for i in first.saturating_sub(len)..first {
+        for (s, v) in sum.iter_mut().zip(w.data[i]) {
+            *s += v as f64;
+        }
+    }
+    for (k, i) in (first..WINDOW_LEN).enumerate() {
+        for (s, v) in sum.iter_mut().zip(w.data[i]) {
+            *s += v as f64;
+        }
+        if i >= len {
+            for (s, v) in sum.iter_mut().zip(w.data[i - len]) {
+                *s -= v as f64;
+            }
+        }
+        let n = (i + 1).min(len) as f64;
+        out[k] = sum.map(|s| (s / n) as f32);
+    }
+    &out[..w.new_samples]
+}
+
 /// The classical estimator.
 ///
 /// - Lateral axis: in a turn the horizontal specific force has a lateral
@@ -531,6 +625,8 @@ pub struct Classical {
     short: Stats,
     band: BandPass,
     band_out: [[f64; 3]; WINDOW_LEN],
+    /// The fresh samples after the low-pass ([`ClassicalConfig::lowpass_s`]).
+    lowpassed: [[f32; 6]; WINDOW_LEN],
     disagree: u32,
     changes: u32,
     /// Data segment of the last moving window.
@@ -540,7 +636,7 @@ pub struct Classical {
 impl Classical {
     /// A fresh estimator.
     pub fn new(cfg: ClassicalConfig) -> Self {
-        Classical { cfg, long: Stats::default(), short: Stats::default(), band: BandPass::default(), band_out: [[0.0; 3]; WINDOW_LEN], disagree: 0, changes: 0, segment: None }
+        Classical { cfg, long: Stats::default(), short: Stats::default(), band: BandPass::default(), band_out: [[0.0; 3]; WINDOW_LEN], lowpassed: [[0.0; 6]; WINDOW_LEN], disagree: 0, changes: 0, segment: None }
     }
 
     /// The fused long-term estimate: angle and variance (rad²).
@@ -589,7 +685,8 @@ impl Estimator for Classical {
         let n = if self.cfg.vertical_correlation_steps > 0.0 { self.band.run(window, &self.cfg, &mut self.band_out) } else { 0 };
         let mut remount = false;
         if moving {
-            let (fresh, band) = (window.fresh(), &self.band_out[..n]);
+            let fresh = if self.cfg.lowpass_s > 0.0 { lowpass(window, self.cfg.lowpass_s, &mut self.lowpassed) } else { window.fresh() };
+            let band = &self.band_out[..n];
             let seg = (self.cfg.method != ClassicalMethod::Turns).then(|| (self.cfg.kinematic_segment_s * OUTPUT_RATE_HZ).round() as usize);
             if self.segment != Some(window.segment) {
                 // A gap in the data: the integrated speed starts again.
@@ -597,8 +694,8 @@ impl Estimator for Classical {
                 self.short.kin.close();
                 self.segment = Some(window.segment);
             }
-            self.long.add(fresh, band, self.cfg.memory_s, self.cfg.straight_rad_s, seg);
-            self.short.add(fresh, band, self.cfg.change_memory_s, self.cfg.straight_rad_s, seg);
+            self.long.add(fresh, band, self.cfg.memory_s, self.cfg.straight_rad_s, seg, self.cfg.kinematic_bias);
+            self.short.add(fresh, band, self.cfg.change_memory_s, self.cfg.straight_rad_s, seg, self.cfg.kinematic_bias);
             remount = self.check_change();
         }
         match self.estimate() {
@@ -613,5 +710,31 @@ impl Estimator for Classical {
 
     fn reset(&mut self) {
         *self = Classical::new(self.cfg);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::window::STEP_LEN;
+
+    #[test]
+    fn lowpass_is_a_moving_average_over_the_stream_across_windows() {
+        let stream: Vec<[f32; 6]> = (0..400).map(|i| [0, 1, 2, 3, 4, 5].map(|c| ((i * 7 + c * 13) % 17) as f32 - 8.0)).collect();
+        let (mut w, mut out) = (Window::default(), [[0.0; 6]; WINDOW_LEN]);
+        let mut got = Vec::new();
+        for end in (WINDOW_LEN..=stream.len()).step_by(STEP_LEN) {
+            w.data.copy_from_slice(&stream[end - WINDOW_LEN..end]);
+            w.new_samples = if end == WINDOW_LEN { WINDOW_LEN } else { STEP_LEN };
+            got.extend_from_slice(lowpass(&w, 0.5, &mut out));
+        }
+        assert_eq!(got.len(), stream.len());
+        for (i, g) in got.iter().enumerate() {
+            let from = i.saturating_sub(9);
+            for c in 0..6 {
+                let want = stream[from..=i].iter().map(|s| s[c] as f64).sum::<f64>() / (i + 1 - from) as f64;
+                assert!((g[c] as f64 - want).abs() < 1e-5, "sample {i}, channel {c}: {} against {want}", g[c]);
+            }
+        }
     }
 }

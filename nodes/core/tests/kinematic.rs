@@ -27,12 +27,17 @@ use run_classical::run;
 /// the yaw rate no IMU method can tell the mounting: the data are those of
 /// another mounting at constant speed.)
 fn accelerating_curves(psi_deg: f64, seed: u64) -> Vec<[f32; 6]> {
+    accelerating_curves_for(psi_deg, seed, 1200)
+}
+
+/// [`accelerating_curves`] for `samples` samples (20 Hz).
+fn accelerating_curves_for(psi_deg: f64, seed: u64, samples: usize) -> Vec<[f32; 6]> {
     let (sp, cp) = psi_deg.to_radians().sin_cos();
     let (fwd, left) = ([cp, sp], [-sp, cp]);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut noise = |s: f64| s * (rng.gen::<f64>() - 0.5) * 12f64.sqrt();
     let w = 2.0 * std::f64::consts::PI / 12.0;
-    (0..1200)
+    (0..samples)
         .map(|i| {
             let t = i as f64 * 0.05;
             let accel = 0.8 * (w * t).sin() + 0.5 * (2.3 * w * t).sin();
@@ -73,4 +78,90 @@ fn kinematic_fit_gives_no_sign_without_turns() {
         .collect();
     let cfg = ClassicalConfig { method: ClassicalMethod::Kinematic, ..ClassicalConfig::default() };
     assert_eq!(run(cfg, &drive), None);
+}
+
+/// Levelled 20 Hz samples of a car standing with its engine idling, the
+/// sensor turned by `psi_deg`: the body shakes at 5 Hz with a lateral force
+/// of 0.6 m/s² and a yaw rate of 0.06 rad/s in anti-phase (what a speed of
+/// −10 m/s would give in a turn: the data of the opposite mounting), plus
+/// white noise. The shaking passes the motion detector (as on the NEU drive
+/// shrirag10, whose idle shows 0.06 rad/s and 0.6 m/s² RMS).
+fn idling(psi_deg: f64, seed: u64, samples: usize) -> Vec<[f32; 6]> {
+    let (sp, cp) = psi_deg.to_radians().sin_cos();
+    let left = [-sp, cp];
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut noise = |s: f64| s * (rng.gen::<f64>() - 0.5) * 12f64.sqrt();
+    (0..samples)
+        .map(|i| {
+            let shake = (2.0 * std::f64::consts::PI * 5.0 * i as f64 * 0.05 + 0.3).sin();
+            let lat = -0.6 * shake;
+            [(lat * left[0] + noise(0.1)) as f32, (lat * left[1] + noise(0.1)) as f32, noise(0.2) as f32, noise(0.005) as f32, noise(0.005) as f32, (0.06 * shake + noise(0.003)) as f32]
+        })
+        .collect()
+}
+
+#[test]
+fn the_lowpass_keeps_an_idling_engine_from_turning_the_estimate_round() {
+    for (i, psi) in [-100.0, 30.0, 160.0].into_iter().enumerate() {
+        let mut drive = accelerating_curves_for(psi, 10 + i as u64, 2400);
+        drive.extend(idling(psi, 20 + i as u64, 1800));
+        let with = |lowpass_s| run(ClassicalConfig { lowpass_s, ..ClassicalConfig::default() }, &drive);
+        let filtered = with(0.5).unwrap_or_else(|| panic!("ψ = {psi}°: no estimate with the low-pass"));
+        assert!(angle_diff_deg(filtered, psi).abs() < 5.0, "ψ = {psi}°: {filtered:.1}° after the idle with the low-pass");
+        let raw = with(0.0);
+        assert!(raw.is_none_or(|r| angle_diff_deg(r, psi).abs() > 30.0), "ψ = {psi}°: {raw:?} without the low-pass: the idle does not exercise it");
+    }
+}
+
+/// White sensor noise on every channel (20 Hz, levelled), nothing else.
+fn noise_only(seed: u64, samples: usize) -> Vec<[f32; 6]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut n = |s: f64| (s * (rng.gen::<f64>() - 0.5) * 12f64.sqrt()) as f32;
+    (0..samples).map(|_| [n(0.05), n(0.05), n(0.3), n(0.005), n(0.005), n(0.002)]).collect()
+}
+
+#[test]
+fn sensor_noise_alone_gives_no_estimate() {
+    // The low-pass correlates the noise, so a weak turn statistic from noise
+    // alone could pass its σ test; the turning gate (`min_turning_s`) keeps it
+    // out. Without the gate some of these runs give an estimate.
+    let gated = (0..40).filter(|&seed| run(ClassicalConfig::default(), &noise_only(seed, 2400)).is_some()).count();
+    assert_eq!(gated, 0, "{gated} of 40 noise-only drives gave an estimate");
+    let ungated = (0..40).filter(|&seed| run(ClassicalConfig { min_turning_s: 0.0, ..ClassicalConfig::default() }, &noise_only(seed, 2400)).is_some()).count();
+    assert!(ungated > 0, "without the turning gate no noise-only drive gave an estimate: the test does not exercise the gate");
+}
+
+/// A straight drive, speeding up and braking, with the biases of a real
+/// sensor: the levelled lateral force is off by `lat_bias` m/s² (a residual
+/// tilt) and the yaw rate by `yaw_bias` rad/s, plus white noise.
+fn straight_with_biases(psi_deg: f64, lat_bias: f64, yaw_bias: f64, seed: u64) -> Vec<[f32; 6]> {
+    let (sp, cp) = psi_deg.to_radians().sin_cos();
+    let (fwd, left) = ([cp, sp], [-sp, cp]);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut noise = |s: f64| s * (rng.gen::<f64>() - 0.5) * 12f64.sqrt();
+    (0..2400)
+        .map(|i| {
+            let accel = 0.6 * (2.0 * std::f64::consts::PI * i as f64 * 0.05 / 15.0).sin();
+            let ax = accel * fwd[0] + lat_bias * left[0] + noise(0.05);
+            let ay = accel * fwd[1] + lat_bias * left[1] + noise(0.05);
+            [ax as f32, ay as f32, noise(0.2) as f32, noise(0.004) as f32, noise(0.004) as f32, (yaw_bias + noise(0.002)) as f32]
+        })
+        .collect()
+}
+
+#[test]
+fn the_bias_term_keeps_sensor_biases_from_fitting_as_a_speed() {
+    // a_lat = c and ω_z = ω₀ fit a_lat = s·ω_z with s = c/ω₀ (here 0.15/0.004
+    // ≈ 37 m/s) and a confident sign; with each segment's own lateral bias the
+    // constant is absorbed and there is no sign to give.
+    let kin = |bias| ClassicalConfig { method: ClassicalMethod::Kinematic, kinematic_bias: bias, ..ClassicalConfig::default() };
+    let mut without = 0;
+    for (i, psi) in [-120.0, 0.0, 75.0].into_iter().enumerate() {
+        for (lat_bias, yaw_bias) in [(0.15, 0.004), (-0.15, 0.004)] {
+            let drive = straight_with_biases(psi, lat_bias, yaw_bias, 30 + i as u64);
+            assert_eq!(run(kin(true), &drive), None, "ψ = {psi}°, biases {lat_bias} m/s², {yaw_bias} rad/s: a sign from biases alone");
+            without += run(kin(false), &drive).is_some() as usize;
+        }
+    }
+    assert!(without >= 4, "without the bias term only {without} of 6 drives gave a sign: the test does not exercise it");
 }

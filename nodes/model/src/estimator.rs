@@ -12,7 +12,7 @@ use crate::fast::FastEquiNet;
 use crate::weights::{Model, ModelError, Net};
 
 /// Default weight of the classical estimator's evidence next to the network's.
-pub const DEFAULT_CLASSICAL_WEIGHT: f64 = 0.3;
+pub const DEFAULT_CLASSICAL_WEIGHT: f64 = 2.0;
 
 /// A trained network as an estimator.
 ///
