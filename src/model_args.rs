@@ -77,7 +77,9 @@ pub fn apply_param(cfg: &PipelineConfig, kv: &str) -> Result<PipelineConfig, Str
         return Err(format!("--param {kv}: '{key}' is a table, not a parameter"));
     }
     *slot = value;
-    root.try_into::<PipelineConfig>().map_err(|e| format!("--param {kv}: {}", e.message()))
+    let cfg = root.try_into::<PipelineConfig>().map_err(|e| format!("--param {kv}: {}", e.message()))?;
+    cfg.classical.check().map_err(|e| format!("--param {kv}: {e}"))?;
+    Ok(cfg)
 }
 
 impl ModelArgs {
@@ -99,6 +101,7 @@ impl ModelArgs {
         cl.vertical_highpass_s = self.vertical_highpass_s.unwrap_or(cl.vertical_highpass_s);
         cl.vertical_lowpass_s = self.vertical_lowpass_s.unwrap_or(cl.vertical_lowpass_s);
         cl.vertical_min_vote = self.vertical_min_vote.unwrap_or(cl.vertical_min_vote);
+        cfg.classical.check()?;
         let mut cfg = self.params.iter().try_fold(cfg, |c, kv| apply_param(&c, kv))?;
         let model = mountnet_model::load_model_for(&cfg, self.weights.as_deref())?;
         if let (Some(m), Some(_), SmootherMode::Auto) = (&model, &self.weights, cfg.smoother.mode) {

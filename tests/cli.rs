@@ -122,6 +122,8 @@ fn param_overrides_reach_the_stages_and_bad_ones_are_named() {
     assert_clean_error(&mountnet(&["estimate", f, "--param", "classical.no_such_key=1"]), &["--param", "classical.no_such_key"]);
     assert_clean_error(&mountnet(&["estimate", f, "--param", "smoother.n=many"]), &["--param", "smoother.n=many", "invalid type"]);
     assert_clean_error(&mountnet(&["estimate", f, "--param", "classical"]), &["--param", "KEY=VALUE"]);
+    assert_clean_error(&mountnet(&["estimate", f, "--param", "classical.lowpass_s=-1"]), &["--param", "classical.lowpass_s = -1", "from 0 (off) to 5 s"]);
+    assert_clean_error(&mountnet(&["eval", "--data", "recordings", "--param", "classical.memory_s=0"]), &["classical.memory_s = 0", "above 0"]);
 }
 
 #[test]

@@ -253,6 +253,12 @@ fn config_errors_name_the_file_and_key() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(err.contains("bad.toml:5") && err.contains("key 'params.classical.vertical_min_vot'") && err.contains("unknown field"), "{err}");
+    // A value out of range is named with its key.
+    std::fs::write(&p, "[source]\nkind = \"replay\"\nfile = \"x.mcap\"\n[params.classical]\nlowpass_s = 9.0\n").unwrap();
+    let out = Command::new(mountnet_bin()).args(["run", "--config"]).arg(&p).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("bad.toml") && err.contains("params.classical.lowpass_s = 9") && err.contains("from 0 (off) to 5 s"), "{err}");
     std::fs::write(&p, "[source]\nkind = \"tape\"\n").unwrap();
     let out = Command::new(mountnet_bin()).args(["run", "--config"]).arg(&p).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);

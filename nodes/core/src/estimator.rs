@@ -110,6 +110,42 @@ fn lowpass_len(length_s: f64) -> usize {
     ((length_s * OUTPUT_RATE_HZ).round() as usize).clamp(1, WINDOW_LEN)
 }
 
+impl ClassicalConfig {
+    /// Check the values: a one-line error naming the key (`classical.…`),
+    /// its value and what it must be.
+    pub fn check(&self) -> Result<(), String> {
+        let positive =
+            [("memory_s", self.memory_s), ("change_memory_s", self.change_memory_s), ("correlation_samples", self.correlation_samples), ("kinematic_segment_s", self.kinematic_segment_s), ("confidence_sigma_deg", self.confidence_sigma_deg)];
+        let non_negative = [
+            ("straight_rad_s", self.straight_rad_s),
+            ("min_turn_sigma_deg", self.min_turn_sigma_deg),
+            ("change_deg", self.change_deg),
+            ("change_sigmas", self.change_sigmas),
+            ("vertical_highpass_s", self.vertical_highpass_s),
+            ("vertical_lowpass_s", self.vertical_lowpass_s),
+            ("vertical_correlation_steps", self.vertical_correlation_steps),
+            ("vertical_min_vote", self.vertical_min_vote),
+            ("kinematic_min_vote", self.kinematic_min_vote),
+            ("kinematic_gate_sigmas", self.kinematic_gate_sigmas),
+            ("min_turning_s", self.min_turning_s),
+        ];
+        for (key, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("classical.{key} = {v}: must be a number above 0"));
+            }
+        }
+        for (key, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("classical.{key} = {v}: must be a number, 0 or more"));
+            }
+        }
+        if !(self.lowpass_s.is_finite() && (0.0..=WINDOW_LEN as f64 / OUTPUT_RATE_HZ).contains(&self.lowpass_s)) {
+            return Err(format!("classical.lowpass_s = {}: must be from 0 (off) to {} s (one window)", self.lowpass_s, WINDOW_LEN as f64 / OUTPUT_RATE_HZ));
+        }
+        Ok(())
+    }
+}
+
 /// Which statistics the classical estimator uses; see [`ClassicalConfig::method`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -717,6 +753,16 @@ impl Estimator for Classical {
 mod tests {
     use super::*;
     use crate::window::STEP_LEN;
+
+    #[test]
+    fn check_names_the_bad_key_and_accepts_the_defaults() {
+        assert_eq!(ClassicalConfig::default().check(), Ok(()));
+        let bad = |c: ClassicalConfig| c.check().unwrap_err();
+        assert!(bad(ClassicalConfig { lowpass_s: -1.0, ..Default::default() }).starts_with("classical.lowpass_s = -1"));
+        assert!(bad(ClassicalConfig { lowpass_s: 6.0, ..Default::default() }).contains("from 0 (off) to 5 s"));
+        assert!(bad(ClassicalConfig { min_turning_s: f64::NAN, ..Default::default() }).starts_with("classical.min_turning_s = NaN"));
+        assert!(bad(ClassicalConfig { memory_s: 0.0, ..Default::default() }).starts_with("classical.memory_s = 0: must be a number above 0"));
+    }
 
     #[test]
     fn lowpass_is_a_moving_average_over_the_stream_across_windows() {
