@@ -117,7 +117,7 @@ fn param_overrides_reach_the_stages_and_bad_ones_are_named() {
     let by_param = json_lines(&mountnet(&["estimate", f, "--json", "--param", "classical.vertical_correlation_steps=16"]));
     assert_eq!(by_flag, by_param);
     assert_ne!(plain, by_param, "the parameter changed nothing");
-    let short = json_lines(&mountnet(&["estimate", f, "--json", "--param", "smoother.n=4"]));
+    let short = json_lines(&mountnet(&["estimate", f, "--json", "--param", "smoother.n=20"]));
     assert_ne!(plain, short, "smoother.n changed nothing");
     assert_clean_error(&mountnet(&["estimate", f, "--param", "classical.no_such_key=1"]), &["--param", "classical.no_such_key"]);
     assert_clean_error(&mountnet(&["estimate", f, "--param", "smoother.n=many"]), &["--param", "smoother.n=many", "invalid type"]);

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::estimator::{Classical, ClassicalConfig, Estimator};
 use crate::message::{ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_MOVING, RAW_FLAG_REMOUNT, RAW_FLAG_VALID, RAW_FLAG_WINDOW};
 use crate::preprocess::{PreprocessConfig, PreprocessStats, Preprocessor};
-use crate::smoother::{Smoother, SmootherConfig, SmootherMode};
+use crate::smoother::{Smoother, SmootherConfig, SmootherMode, CLASSICAL_N, MAX_N};
 use crate::window::{Motion, MotionConfig, Step, Windower};
 
 /// A pipeline stage: one input in, zero or more outputs appended to `out`.
@@ -94,16 +94,23 @@ pub struct PipelineConfig {
 }
 
 impl PipelineConfig {
-    /// The smoother parameters with `mode = auto` resolved: the paper's
+    /// The smoother parameters with `mode = auto` resolved (the paper's
     /// average for `classical` and `--model paper`, evidence fusion for the
-    /// default MountNet model.
+    /// default MountNet model) and `n = 0` (auto) resolved: the average
+    /// runs over [`CLASSICAL_N`] outputs for `classical`, whose output already
+    /// integrates minutes of statistics, and the paper's [`MAX_N`] otherwise.
     pub fn smoother_config(&self) -> SmootherConfig {
         let mode = match (self.smoother.mode, self.estimator, self.model) {
             (SmootherMode::Auto, EstimatorKind::Mountnet, ModelKind::Default) => SmootherMode::Fusion,
             (SmootherMode::Auto, _, _) => SmootherMode::Average,
             (m, _, _) => m,
         };
-        SmootherConfig { mode, ..self.smoother }
+        let n = match (self.smoother.n, self.estimator) {
+            (0, EstimatorKind::Classical) => CLASSICAL_N,
+            (0, _) => MAX_N,
+            (n, _) => n,
+        };
+        SmootherConfig { mode, n, ..self.smoother }
     }
 }
 
@@ -247,5 +254,23 @@ impl Pipeline {
             self.push(s, &mut out);
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn smoother_auto_resolves_mode_and_n_per_estimator() {
+        let classical = PipelineConfig::default().smoother_config();
+        assert_eq!((classical.mode, classical.n), (SmootherMode::Average, CLASSICAL_N));
+        let paper = PipelineConfig { estimator: EstimatorKind::Mountnet, model: ModelKind::Paper, ..PipelineConfig::default() }.smoother_config();
+        assert_eq!((paper.mode, paper.n), (SmootherMode::Average, MAX_N));
+        let default = PipelineConfig { estimator: EstimatorKind::Mountnet, ..PipelineConfig::default() }.smoother_config();
+        assert_eq!(default.mode, SmootherMode::Fusion);
+        let mut explicit = PipelineConfig::default();
+        explicit.smoother.n = 12;
+        assert_eq!(explicit.smoother_config().n, 12);
     }
 }

@@ -24,6 +24,11 @@ use crate::message::{EstimateState, RawYaw, YawEstimate, RAW_FLAG_REMOUNT, RAW_F
 /// Most raw outputs averaged (the paper's N = 30, i.e. 15 s at 2 Hz).
 pub const MAX_N: usize = 30;
 
+/// Outputs averaged for the classical estimator when `n` is left at auto:
+/// its output already integrates minutes of statistics, so a long average
+/// only adds lag (chosen on the train and validation drives; see the README).
+pub const CLASSICAL_N: usize = 5;
+
 /// How raw outputs are combined.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -56,7 +61,10 @@ impl std::str::FromStr for SmootherMode {
 pub struct SmootherConfig {
     /// Combination mode.
     pub mode: SmootherMode,
-    /// Average: window length N (at most [`MAX_N`]).
+    /// Average: window length N (at most [`MAX_N`]); 0, the default, is
+    /// auto: [`CLASSICAL_N`] for the classical estimator and the paper's
+    /// [`MAX_N`] otherwise (resolved by `PipelineConfig::smoother_config`;
+    /// a smoother built directly takes [`MAX_N`]).
     pub n: usize,
     /// Average: weight each raw output by its confidence instead of equally.
     pub weighted: bool,
@@ -84,7 +92,7 @@ impl Default for SmootherConfig {
     fn default() -> Self {
         SmootherConfig {
             mode: SmootherMode::Auto,
-            n: MAX_N,
+            n: 0,
             weighted: false,
             memory_s: 120.0,
             change_memory_s: 5.0,
@@ -134,7 +142,7 @@ pub struct Smoother {
 impl Smoother {
     /// A fresh smoother.
     pub fn new(cfg: SmootherConfig) -> Self {
-        let cfg = SmootherConfig { n: cfg.n.clamp(1, MAX_N), ..cfg };
+        let cfg = SmootherConfig { n: if cfg.n == 0 { MAX_N } else { cfg.n.clamp(1, MAX_N) }, ..cfg };
         Smoother { cfg, long: EvidenceSum::default(), short: EvidenceSum::default(), long_axis: EvidenceSum::default(), short_axis: EvidenceSum::default(), pending: EvidenceSum::default(), pending_axis: EvidenceSum::default(), disagree: 0, changes: 0, ring: [[0.0; 2]; MAX_N], conf: [0.0; MAX_N], head: 0, len: 0, k: 0, yaw: f64::NAN, confidence: 0.0 }
     }
 
