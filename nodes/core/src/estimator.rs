@@ -647,6 +647,12 @@ fn lowpass<'a>(w: &Window, length_s: f64, out: &'a mut [[f32; 6]; WINDOW_LEN]) -
 ///   roads.
 /// - Forward axis: the principal direction of horizontal acceleration while
 ///   driving straight (an axis, its sign taken from the two signed estimates).
+/// - Kinematic fit (with the default `method = both`): a_lat = s·ω_z with the
+///   speed s integrated from a_long per segment, each segment's start speed
+///   and lateral bias eliminated; its sign makes the fitted speed positive.
+/// - The samples pass a short moving average first
+///   ([`ClassicalConfig::lowpass_s`]), which keeps an idling engine's shake
+///   out of the sums.
 /// - All are accumulated over time with exponential forgetting and fused
 ///   with weights from their approximate angular variances.
 /// - Re-mount: a second set of statistics with a short memory runs alongside;
