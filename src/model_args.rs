@@ -36,6 +36,9 @@ pub struct ModelArgs {
     /// Default model: weight of the classical estimator's evidence next to the network's (0 = network alone).
     #[arg(long, value_name = "W", default_value_t = mountnet_model::estimator::DEFAULT_CLASSICAL_WEIGHT)]
     pub classical_weight: f64,
+    /// Default model: hand over to the classical estimator once it has an estimate (the network's evidence only before)
+    #[arg(long, value_name = "BOOL", default_value_t = mountnet_model::estimator::DEFAULT_CLASSICAL_HANDOVER, action = clap::ArgAction::Set)]
+    pub classical_handover: bool,
     /// Fusion smoother: evidence for the forward sign needed before the first estimate.
     #[arg(long, value_name = "E")]
     pub min_sign_evidence: Option<f64>,

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::estimator::{Classical, ClassicalConfig, Estimator};
 use crate::message::{ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_MOVING, RAW_FLAG_REMOUNT, RAW_FLAG_VALID, RAW_FLAG_WINDOW};
 use crate::preprocess::{PreprocessConfig, PreprocessStats, Preprocessor};
-use crate::smoother::{Smoother, SmootherConfig, SmootherMode, CLASSICAL_N, MAX_N};
+use crate::smoother::{Smoother, SmootherConfig, SmootherMode, CLASSICAL_N, DEFAULT_MODEL_MEMORY_S, FUSION_MEMORY_S, MAX_N};
 use crate::window::{Motion, MotionConfig, Step, Windower};
 
 /// A pipeline stage: one input in, zero or more outputs appended to `out`.
@@ -110,7 +110,12 @@ impl PipelineConfig {
             (0, _) => MAX_N,
             (n, _) => n,
         };
-        SmootherConfig { mode, n, ..self.smoother }
+        let memory_s = match (self.smoother.memory_s, self.estimator, self.model) {
+            (m, EstimatorKind::Mountnet, ModelKind::Default) if m == 0.0 => DEFAULT_MODEL_MEMORY_S,
+            (m, _, _) if m == 0.0 => FUSION_MEMORY_S,
+            (m, _, _) => m,
+        };
+        SmootherConfig { mode, n, memory_s, ..self.smoother }
     }
 }
 
@@ -268,7 +273,8 @@ mod tests {
         let paper = PipelineConfig { estimator: EstimatorKind::Mountnet, model: ModelKind::Paper, ..PipelineConfig::default() }.smoother_config();
         assert_eq!((paper.mode, paper.n), (SmootherMode::Average, MAX_N));
         let default = PipelineConfig { estimator: EstimatorKind::Mountnet, ..PipelineConfig::default() }.smoother_config();
-        assert_eq!(default.mode, SmootherMode::Fusion);
+        assert_eq!((default.mode, default.memory_s), (SmootherMode::Fusion, DEFAULT_MODEL_MEMORY_S));
+        assert_eq!(classical.memory_s, FUSION_MEMORY_S);
         let mut explicit = PipelineConfig::default();
         explicit.smoother.n = 12;
         assert_eq!(explicit.smoother_config().n, 12);

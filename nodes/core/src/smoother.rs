@@ -24,6 +24,14 @@ use crate::message::{EstimateState, RawYaw, YawEstimate, RAW_FLAG_REMOUNT, RAW_F
 /// Most raw outputs averaged (the paper's N = 30, i.e. 15 s at 2 Hz).
 pub const MAX_N: usize = 30;
 
+/// Fusion memory, seconds of driving, when `memory_s` is left at auto for
+/// anything but the default model.
+pub const FUSION_MEMORY_S: f64 = 120.0;
+
+/// Fusion memory, seconds of driving, when `memory_s` is left at auto for
+/// the default model (chosen on the train and validation drives).
+pub const DEFAULT_MODEL_MEMORY_S: f64 = 5.0;
+
 /// Outputs averaged for the classical estimator when `n` is left at auto:
 /// its output already integrates minutes of statistics, so a long average
 /// only adds lag (chosen on the train and validation drives; see the README).
@@ -68,7 +76,13 @@ pub struct SmootherConfig {
     pub n: usize,
     /// Average: weight each raw output by its confidence instead of equally.
     pub weighted: bool,
-    /// Fusion: memory of the long evidence sum, seconds of driving.
+    /// Fusion: memory of the long evidence sum, seconds of driving; 0, the
+    /// default, is auto: [`DEFAULT_MODEL_MEMORY_S`] for the default MountNet
+    /// model, whose estimator hands over to the classical estimate (an
+    /// accumulated output that a long memory would only delay), and
+    /// [`FUSION_MEMORY_S`] otherwise (resolved by
+    /// `PipelineConfig::smoother_config`; a smoother built directly takes
+    /// [`FUSION_MEMORY_S`]).
     pub memory_s: f64,
     /// Fusion: memory of the short evidence sum used to detect a re-mount, seconds of driving.
     pub change_memory_s: f64,
@@ -94,7 +108,7 @@ impl Default for SmootherConfig {
             mode: SmootherMode::Auto,
             n: 0,
             weighted: false,
-            memory_s: 120.0,
+            memory_s: 0.0,
             change_memory_s: 5.0,
             change_deg: 30.0,
             change_min_confidence: 0.5,
@@ -142,7 +156,7 @@ pub struct Smoother {
 impl Smoother {
     /// A fresh smoother.
     pub fn new(cfg: SmootherConfig) -> Self {
-        let cfg = SmootherConfig { n: if cfg.n == 0 { MAX_N } else { cfg.n.clamp(1, MAX_N) }, ..cfg };
+        let cfg = SmootherConfig { n: if cfg.n == 0 { MAX_N } else { cfg.n.clamp(1, MAX_N) }, memory_s: if cfg.memory_s == 0.0 { FUSION_MEMORY_S } else { cfg.memory_s }, ..cfg };
         Smoother { cfg, long: EvidenceSum::default(), short: EvidenceSum::default(), long_axis: EvidenceSum::default(), short_axis: EvidenceSum::default(), pending: EvidenceSum::default(), pending_axis: EvidenceSum::default(), disagree: 0, changes: 0, ring: [[0.0; 2]; MAX_N], conf: [0.0; MAX_N], head: 0, len: 0, k: 0, yaw: f64::NAN, confidence: 0.0 }
     }
 

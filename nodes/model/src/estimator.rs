@@ -14,6 +14,10 @@ use crate::weights::{Model, ModelError, Net};
 /// Default weight of the classical estimator's evidence next to the network's.
 pub const DEFAULT_CLASSICAL_WEIGHT: f64 = 2.0;
 
+/// Whether the default model hands over to the classical estimator once that
+/// has an estimate (see [`MountnetEstimator::with_handover`]).
+pub const DEFAULT_CLASSICAL_HANDOVER: bool = true;
+
 /// A trained network as an estimator.
 ///
 /// With the default (equivariant) model it is *learned plus classical*: the
@@ -27,6 +31,7 @@ pub struct MountnetEstimator {
     fast: Option<FastEquiNet>,
     classical: Option<Classical>,
     classical_weight: f64,
+    handover: bool,
     inv: Vec<f32>,
     basis: Vec<f32>,
     input: Vec<f32>,
@@ -36,7 +41,7 @@ pub struct MountnetEstimator {
 impl MountnetEstimator {
     /// Wrap a loaded model (with the classical estimator alongside for the default model).
     pub fn new(model: Model) -> Self {
-        Self::with_classical(model, ClassicalConfig::default(), DEFAULT_CLASSICAL_WEIGHT)
+        Self::with_classical(model, ClassicalConfig::default(), DEFAULT_CLASSICAL_WEIGHT).with_handover(DEFAULT_CLASSICAL_HANDOVER)
     }
 
     /// Wrap a loaded model; `weight` scales the classical estimator's
@@ -44,12 +49,29 @@ impl MountnetEstimator {
     pub fn with_classical(model: Model, cfg: ClassicalConfig, weight: f64) -> Self {
         let classical = (matches!(model.net, Net::Equivariant(_)) && weight > 0.0).then(|| Classical::new(cfg));
         let fast = FastEquiNet::from_model(&model).ok();
-        MountnetEstimator { model, fast, classical, classical_weight: weight, inv: vec![0.0; INV_CHANNELS * WINDOW_LEN], basis: vec![0.0; BASIS_ROWS * WINDOW_LEN], input: vec![0.0; CHANNELS * WINDOW_LEN], errors: 0 }
+        MountnetEstimator { model, fast, classical, classical_weight: weight, handover: false, inv: vec![0.0; INV_CHANNELS * WINDOW_LEN], basis: vec![0.0; BASIS_ROWS * WINDOW_LEN], input: vec![0.0; CHANNELS * WINDOW_LEN], errors: 0 }
     }
 
     /// Weight of the classical estimator's evidence.
     pub fn classical_weight(&self) -> f64 {
         self.classical_weight
+    }
+
+    /// Hand over to the classical estimator: the network's evidence speaks
+    /// until the classical estimator running alongside has an estimate, and
+    /// from then on only the classical estimate does (times its confidence
+    /// and the classical weight). The network is good in the first seconds,
+    /// where the classical statistics have nothing yet (error at 5 s on the
+    /// validation drives 1.5° against 8.8°); later it only adds noise to
+    /// the classical statistics (see the README, "What was tried").
+    pub fn with_handover(mut self, on: bool) -> Self {
+        self.handover = on;
+        self
+    }
+
+    /// Whether it hands over to the classical estimator.
+    pub fn handover(&self) -> bool {
+        self.handover
     }
 
     /// The model.
@@ -142,6 +164,11 @@ impl Estimator for MountnetEstimator {
         ev.remount = remount;
         if let Some(Evidence { yaw_rad: Some(psi), confidence, .. }) = classical {
             let w = self.classical_weight * confidence;
+            if self.handover {
+                // The classical estimate alone. The window's confidence stays
+                // the network's own: how much this window says.
+                return Evidence { yaw_rad: Some(psi), vector: [w * psi.cos(), w * psi.sin()], axis: [0.0; 2], confidence: ev.confidence, remount };
+            }
             ev.vector = [ev.vector[0] + w * psi.cos(), ev.vector[1] + w * psi.sin()];
             // The window's confidence stays the network's own: how much this
             // window says (low stationary or straight at constant speed).

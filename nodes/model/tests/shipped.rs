@@ -1,13 +1,13 @@
 //! The shipped weights: they load, have the documented sizes, turn exactly
 //! with the mounting, and their confidence says when a window is informative.
 
-use mountnet_core::estimator::Estimator;
+use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator};
 use mountnet_core::pipeline::{ModelKind, PipelineConfig};
 use mountnet_core::window::Window;
 use mountnet_model::arch::Arch;
 use mountnet_model::dataset::track_from_samples;
 use mountnet_model::estimator::MountnetEstimator;
-use mountnet_core::window::WINDOW_LEN;
+use mountnet_core::window::{STEP_LEN, WINDOW_LEN};
 use mountnet_model::fast::FastEquiNet;
 use mountnet_model::features::{equivariant_input, rotate_window, BASIS_ROWS, INV_CHANNELS};
 use mountnet_model::synth::{synth_drive, SynthConfig};
@@ -44,7 +44,8 @@ fn windows_of_a_synthetic_drive() -> Vec<(Window, f32, f32)> {
 
 #[test]
 fn default_model_turns_exactly_with_the_mounting() {
-    let mut est = MountnetEstimator::new(mountnet_model::shipped_model(ModelKind::Default).unwrap());
+    // The network alone (no classical estimator alongside): its equivariance is exact.
+    let mut est = MountnetEstimator::with_classical(mountnet_model::shipped_model(ModelKind::Default).unwrap(), ClassicalConfig::default(), 0.0);
     let mut checked = 0;
     for (w, _, _) in windows_of_a_synthetic_drive().into_iter().step_by(7) {
         let a = est.update(&w, true);
@@ -141,4 +142,40 @@ fn streamed_windows_give_exactly_the_full_pass() {
         assert!(reused as usize + 5 >= windows.len(), "reused {reused} of {} windows", windows.len());
     }
     assert_eq!(full.streamed(), 0);
+}
+
+#[test]
+fn the_default_model_hands_over_to_the_classical_estimate() {
+    let model = mountnet_model::shipped_model(ModelKind::Default).unwrap();
+    let mut est = MountnetEstimator::new(model.clone());
+    assert!(est.handover());
+    let mut network = MountnetEstimator::with_classical(model.clone(), ClassicalConfig::default(), 0.0);
+    let mut blended = MountnetEstimator::with_classical(model, ClassicalConfig::default(), est.classical_weight());
+    let mut classical = Classical::new(ClassicalConfig::default());
+    let (mut before, mut after, mut differs) = (0, 0, 0);
+    // The first segment of the synthetic drive, stepped as the pipeline does.
+    let drive = synth_drive(&SynthConfig::default(), 42);
+    let cfg = PipelineConfig::default();
+    let t = track_from_samples("synth", 0.0, 1.0, &drive.samples, cfg.preprocess, &cfg.motion);
+    for start in (0..t.segments[0].len().saturating_sub(WINDOW_LEN)).step_by(STEP_LEN) {
+        let w = Window { data: t.window(0, start), new_samples: if start == 0 { WINDOW_LEN } else { STEP_LEN }, ..Window::default() };
+        let (e, n, b, c) = (est.update(&w, true), network.update(&w, true), blended.update(&w, true), classical.update(&w, true));
+        match c.yaw_rad {
+            // Before the classical estimator has an estimate: the network's evidence.
+            None => {
+                assert_eq!((e.yaw_rad, e.vector, e.axis), (n.yaw_rad, n.vector, n.axis));
+                before += 1;
+            }
+            // After: the classical estimate alone, with the network's window confidence.
+            Some(psi) => {
+                assert_eq!(e.yaw_rad, Some(psi));
+                assert_eq!(e.axis, [0.0; 2]);
+                assert_eq!(e.confidence, n.confidence);
+                differs += (b.yaw_rad != Some(psi)) as usize;
+                after += 1;
+            }
+        }
+    }
+    assert!(before > 0 && after > 20, "{before} windows before the classical estimate, {after} after");
+    assert!(differs > 0, "without the handover the output equals the classical estimate too: the test does not tell them apart");
 }
