@@ -199,10 +199,10 @@ struct Stats {
     m: [f64; 3],
     /// Straight driving: count, Σ a_h, Σ a_h a_hᵀ.
     n_s: f64,
-    /// Turning: count of samples with |ω_z| ≥ the straight threshold.
-    n_t: f64,
     s1: [f64; 2],
     s2: [f64; 3],
+    /// Turning: count of samples with |ω_z| ≥ the straight threshold.
+    n_t: f64,
     /// Σ a_z ω_h over the band-passed signals (points to the vehicle's right).
     v: [f64; 2],
     /// Σ b bᵀ (xx, xy, yy) over the steps' vertical evidence b, for its variance.
@@ -379,7 +379,8 @@ impl Stats {
 struct Kinematic {
     /// Closed segments: Σ of the 2×2 forms (xx, xy, yy), the sign statistic
     /// Σ (Q₂₂·Ā − Q₂,₀₁) whose dot product with u is Σ Q₂₂·(mean speed), Σ Q₂₂
-    /// (Σ ω_z²), and samples.
+    /// (the speed's weight: Σ ω_z², or n·var ω_z with the bias term), and
+    /// samples.
     q: [f64; 3],
     v: [f64; 2],
     w2: f64,
