@@ -21,6 +21,10 @@ pub struct Evidence {
     /// The estimator detected a re-mount at this step and restarted its
     /// statistics; what came before is about the old mounting.
     pub remount: bool,
+    /// `confidence` is about the estimator's accumulated estimate, not only
+    /// this window (the classical estimator's statistics span minutes); the
+    /// smoother then publishes it as it is ([`crate::message::RAW_FLAG_ACCUMULATED`]).
+    pub accumulated: bool,
 }
 
 /// A yaw mounting estimator: one call per 0.5 s window.
@@ -745,7 +749,7 @@ impl Estimator for Classical {
             Some((psi, var)) => {
                 let s0 = self.cfg.confidence_sigma_deg.to_radians();
                 let conf = 1.0 / (1.0 + var / (s0 * s0));
-                Evidence { yaw_rad: Some(psi), vector: [conf * psi.cos(), conf * psi.sin()], axis: [0.0; 2], confidence: conf, remount }
+                Evidence { yaw_rad: Some(psi), vector: [conf * psi.cos(), conf * psi.sin()], axis: [0.0; 2], confidence: conf, remount, accumulated: true }
             }
             None => Evidence { remount, ..Evidence::default() },
         }

@@ -67,6 +67,11 @@ pub const RAW_FLAG_WINDOW: u32 = 4;
 /// Flag on [`RawYaw::flags`]: the estimator detected a re-mount at this
 /// step and restarted its own statistics; the smoother restarts too.
 pub const RAW_FLAG_REMOUNT: u32 = 8;
+/// Flag on [`RawYaw::flags`]: `confidence` is the estimator's confidence in
+/// its accumulated estimate (as the classical estimator's is), not only in
+/// this window; the fusion smoother publishes it instead of its own evidence
+/// sum's.
+pub const RAW_FLAG_ACCUMULATED: u32 = 16;
 
 /// The estimator's output for one 0.5 s step.
 #[repr(C)]
@@ -236,12 +241,7 @@ impl EstimateLine {
     pub fn new(e: &YawEstimate, t0_ns: u64) -> Self {
         let r3 = |x: f64| (x * 1000.0).round() / 1000.0;
         let deg = |r: f32| r.is_finite().then(|| r3(crate::convention::wrap_deg((r as f64).to_degrees())));
-        EstimateLine {
-            t_s: r3(e.t_ns.saturating_sub(t0_ns) as f64 * 1e-9),
-            raw_deg: deg(e.raw_yaw_rad),
-            yaw_deg: deg(e.yaw_rad),
-            state: e.state().as_str(),
-        }
+        EstimateLine { t_s: r3(e.t_ns.saturating_sub(t0_ns) as f64 * 1e-9), raw_deg: deg(e.raw_yaw_rad), yaw_deg: deg(e.yaw_rad), state: e.state().as_str() }
     }
 }
 

@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::estimator::{Classical, ClassicalConfig, Estimator};
-use crate::message::{ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_MOVING, RAW_FLAG_REMOUNT, RAW_FLAG_VALID, RAW_FLAG_WINDOW};
+use crate::message::{ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_ACCUMULATED, RAW_FLAG_MOVING, RAW_FLAG_REMOUNT, RAW_FLAG_VALID, RAW_FLAG_WINDOW};
 use crate::preprocess::{PreprocessConfig, PreprocessStats, Preprocessor};
 use crate::smoother::{Smoother, SmootherConfig, SmootherMode, CLASSICAL_N, DEFAULT_MODEL_MEMORY_S, FUSION_MEMORY_S, MAX_N};
 use crate::window::{Motion, MotionConfig, Step, Windower};
@@ -179,6 +179,9 @@ impl Stage for InferStage {
             if ev.remount {
                 raw.flags |= RAW_FLAG_REMOUNT;
             }
+            if ev.accumulated {
+                raw.flags |= RAW_FLAG_ACCUMULATED;
+            }
             if let Some(y) = ev.yaw_rad {
                 raw.flags |= RAW_FLAG_VALID;
                 raw.yaw_rad = y as f32;
@@ -220,13 +223,7 @@ impl Pipeline {
 
     /// Build the chain from `cfg`, the estimator made by `factory`.
     pub fn with_factory(cfg: &PipelineConfig, factory: EstimatorFactory) -> Result<Self, String> {
-        Ok(Pipeline {
-            pre: Preprocessor::new(cfg.preprocess),
-            infer: InferStage::new(factory(cfg)?, cfg.motion),
-            smoother: Smoother::new(cfg.smoother_config()),
-            level_buf: Vec::with_capacity(64),
-            raw_buf: Vec::with_capacity(8),
-        })
+        Ok(Pipeline { pre: Preprocessor::new(cfg.preprocess), infer: InferStage::new(factory(cfg)?, cfg.motion), smoother: Smoother::new(cfg.smoother_config()), level_buf: Vec::with_capacity(64), raw_buf: Vec::with_capacity(8) })
     }
 
     /// Preprocessing counters (what was dropped and why).

@@ -9,7 +9,11 @@
 //!   exponential forgetting (a long and a short memory) and takes the angle
 //!   of the sum. When the short sum disagrees with the long one by more than
 //!   `change_deg` for `change_steps` steps, the box was re-mounted and the
-//!   long sum restarts from the short one.
+//!   long sum restarts from the short one. Its confidence is the sum's,
+//!   L / (L + `half_confidence_evidence`) for a sum of length L, unless the
+//!   raw output says its confidence is already about an accumulated
+//!   estimate (`RAW_FLAG_ACCUMULATED`, as the classical estimator's is):
+//!   then that confidence is published as it is.
 //!
 //! In both modes the estimate is held while the vehicle is stationary, and
 //! a re-mount the estimator declares (`RAW_FLAG_REMOUNT`) restarts the
@@ -19,7 +23,7 @@ use nalgebra::{Rotation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
 use crate::convention::wrap_pi;
-use crate::message::{EstimateState, RawYaw, YawEstimate, RAW_FLAG_REMOUNT, RAW_FLAG_WINDOW};
+use crate::message::{EstimateState, RawYaw, YawEstimate, RAW_FLAG_ACCUMULATED, RAW_FLAG_REMOUNT, RAW_FLAG_WINDOW};
 
 /// Most raw outputs averaged (the paper's N = 30, i.e. 15 s at 2 Hz).
 pub const MAX_N: usize = 30;
@@ -104,18 +108,7 @@ pub struct SmootherConfig {
 
 impl Default for SmootherConfig {
     fn default() -> Self {
-        SmootherConfig {
-            mode: SmootherMode::Auto,
-            n: 0,
-            weighted: false,
-            memory_s: 0.0,
-            change_memory_s: 5.0,
-            change_deg: 30.0,
-            change_min_confidence: 0.5,
-            change_steps: 4,
-            half_confidence_evidence: 20.0,
-            min_sign_evidence: 1.5,
-        }
+        SmootherConfig { mode: SmootherMode::Auto, n: 0, weighted: false, memory_s: 0.0, change_memory_s: 5.0, change_deg: 30.0, change_min_confidence: 0.5, change_steps: 4, half_confidence_evidence: 20.0, min_sign_evidence: 1.5 }
     }
 }
 
@@ -157,7 +150,24 @@ impl Smoother {
     /// A fresh smoother.
     pub fn new(cfg: SmootherConfig) -> Self {
         let cfg = SmootherConfig { n: if cfg.n == 0 { MAX_N } else { cfg.n.clamp(1, MAX_N) }, memory_s: if cfg.memory_s == 0.0 { FUSION_MEMORY_S } else { cfg.memory_s }, ..cfg };
-        Smoother { cfg, long: EvidenceSum::default(), short: EvidenceSum::default(), long_axis: EvidenceSum::default(), short_axis: EvidenceSum::default(), pending: EvidenceSum::default(), pending_axis: EvidenceSum::default(), disagree: 0, changes: 0, ring: [[0.0; 2]; MAX_N], conf: [0.0; MAX_N], head: 0, len: 0, k: 0, yaw: f64::NAN, confidence: 0.0 }
+        Smoother {
+            cfg,
+            long: EvidenceSum::default(),
+            short: EvidenceSum::default(),
+            long_axis: EvidenceSum::default(),
+            short_axis: EvidenceSum::default(),
+            pending: EvidenceSum::default(),
+            pending_axis: EvidenceSum::default(),
+            disagree: 0,
+            changes: 0,
+            ring: [[0.0; 2]; MAX_N],
+            conf: [0.0; MAX_N],
+            head: 0,
+            len: 0,
+            k: 0,
+            yaw: f64::NAN,
+            confidence: 0.0,
+        }
     }
 
     /// Forget everything (alignment reset).
@@ -277,7 +287,12 @@ impl Smoother {
             EstimateState::Stationary
         } else if raw.is_valid() {
             let fused = match self.cfg.mode {
-                SmootherMode::Fusion => self.fuse([raw.vector[0] as f64, raw.vector[1] as f64], [raw.axis[0] as f64, raw.axis[1] as f64]),
+                SmootherMode::Fusion => {
+                    let fused = self.fuse([raw.vector[0] as f64, raw.vector[1] as f64], [raw.axis[0] as f64, raw.axis[1] as f64]);
+                    // An estimator that accumulates knows its confidence better than the sum does.
+                    let accumulated = raw.flags & RAW_FLAG_ACCUMULATED != 0;
+                    fused.map(|(yaw, conf)| (yaw, if accumulated { raw.confidence as f64 } else { conf }))
+                }
                 SmootherMode::Average | SmootherMode::Auto => Some(self.average(raw)),
             };
             match fused {
@@ -294,11 +309,7 @@ impl Smoother {
         } else {
             EstimateState::Tracking
         };
-        let quat = if self.yaw.is_finite() {
-            mounting_quaternion(raw.roll as f64, raw.pitch as f64, self.yaw)
-        } else {
-            [f32::NAN; 4]
-        };
+        let quat = if self.yaw.is_finite() { mounting_quaternion(raw.roll as f64, raw.pitch as f64, self.yaw) } else { [f32::NAN; 4] };
         YawEstimate {
             t_ns: raw.t_ns,
             seq: raw.seq,
@@ -424,6 +435,22 @@ mod tests {
         // No axis evidence: the signed angle alone.
         let (psi, _) = combine_evidence([0.0, 2.0], [0.0, 0.0]);
         assert!((psi.to_degrees() - 90.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn fusion_publishes_an_accumulating_estimators_confidence() {
+        let cfg = SmootherConfig { mode: SmootherMode::Fusion, memory_s: 5.0, ..SmootherConfig::default() };
+        let (mut own, mut passed) = (Smoother::new(cfg), Smoother::new(cfg));
+        let (mut a, mut b) = (YawEstimate::default(), YawEstimate::default());
+        for _ in 0..40 {
+            let r = RawYaw { confidence: 0.97, ..ev(30.0, 2.0) };
+            a = own.update(&r);
+            b = passed.update(&RawYaw { flags: r.flags | RAW_FLAG_ACCUMULATED, ..r });
+        }
+        // Same angle; the sum of ~10 steps of length 2 alone says about 0.5.
+        assert_eq!(a.yaw_rad, b.yaw_rad);
+        assert!(a.confidence < 0.6, "evidence-sum confidence {}", a.confidence);
+        assert_eq!(b.confidence, 0.97);
     }
 
     #[test]

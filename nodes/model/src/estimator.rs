@@ -7,8 +7,8 @@ use candle_core::{Device, Tensor};
 use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator, Evidence};
 use mountnet_core::window::{Window, CHANNELS, WINDOW_LEN};
 
-use crate::features::{equivariant_input, paper_input, BASIS_ROWS, INV_CHANNELS};
 use crate::fast::FastEquiNet;
+use crate::features::{equivariant_input, paper_input, BASIS_ROWS, INV_CHANNELS};
 use crate::weights::{Model, ModelError, Net};
 
 /// Default weight of the classical estimator's evidence next to the network's.
@@ -126,7 +126,7 @@ impl MountnetEstimator {
             Net::Paper(_) => {
                 // Trained towards unit length: the length is a (weak) confidence.
                 let conf = (len as f64).min(1.0);
-                Evidence { yaw_rad: Some(yaw), vector: [conf * yaw.cos(), conf * yaw.sin()], axis: [0.0; 2], confidence: conf, remount: false }
+                Evidence { yaw_rad: Some(yaw), vector: [conf * yaw.cos(), conf * yaw.sin()], axis: [0.0; 2], confidence: conf, remount: false, accumulated: false }
             }
             Net::Equivariant(_) => {
                 // Natural parameters of von Mises densities (trained so): the
@@ -135,7 +135,7 @@ impl MountnetEstimator {
                 let y = [v[0] as f64, v[1] as f64];
                 let z = [v[2] as f64, v[3] as f64];
                 let (psi, kappa) = mountnet_core::smoother::combine_evidence(y, z);
-                Evidence { yaw_rad: Some(psi), vector: y, axis: z, confidence: kappa / (kappa + 1.0), remount: false }
+                Evidence { yaw_rad: Some(psi), vector: y, axis: z, confidence: kappa / (kappa + 1.0), remount: false, accumulated: false }
             }
         }
     }
@@ -165,9 +165,9 @@ impl Estimator for MountnetEstimator {
         if let Some(Evidence { yaw_rad: Some(psi), confidence, .. }) = classical {
             let w = self.classical_weight * confidence;
             if self.handover {
-                // The classical estimate alone. The window's confidence stays
-                // the network's own: how much this window says.
-                return Evidence { yaw_rad: Some(psi), vector: [w * psi.cos(), w * psi.sin()], axis: [0.0; 2], confidence: ev.confidence, remount };
+                // The classical estimate alone, with its confidence: the
+                // smoother publishes that one, not its evidence sum's.
+                return Evidence { yaw_rad: Some(psi), vector: [w * psi.cos(), w * psi.sin()], axis: [0.0; 2], confidence, remount, accumulated: true };
             }
             ev.vector = [ev.vector[0] + w * psi.cos(), ev.vector[1] + w * psi.sin()];
             // The window's confidence stays the network's own: how much this

@@ -4,10 +4,10 @@
 use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator};
 use mountnet_core::pipeline::{ModelKind, PipelineConfig};
 use mountnet_core::window::Window;
+use mountnet_core::window::{STEP_LEN, WINDOW_LEN};
 use mountnet_model::arch::Arch;
 use mountnet_model::dataset::track_from_samples;
 use mountnet_model::estimator::MountnetEstimator;
-use mountnet_core::window::{STEP_LEN, WINDOW_LEN};
 use mountnet_model::fast::FastEquiNet;
 use mountnet_model::features::{equivariant_input, rotate_window, BASIS_ROWS, INV_CHANNELS};
 use mountnet_model::synth::{synth_drive, SynthConfig};
@@ -63,7 +63,11 @@ fn default_model_turns_exactly_with_the_mounting() {
 
 #[test]
 fn confidence_is_low_driving_straight_and_when_stationary_high_in_turns() {
-    let mut est = MountnetEstimator::new(mountnet_model::shipped_model(ModelKind::Default).unwrap());
+    // The network's window confidence. (The default estimator hands over to
+    // the classical estimator, whose confidence is about its accumulated
+    // estimate: see the handover test.)
+    let model = mountnet_model::shipped_model(ModelKind::Default).unwrap();
+    let mut est = MountnetEstimator::with_classical(model.clone(), ClassicalConfig::default(), 0.0);
     let (mut turn, mut straight) = (Vec::new(), Vec::new());
     for (w, wz, spread) in windows_of_a_synthetic_drive() {
         let e = est.update(&w, true);
@@ -76,10 +80,12 @@ fn confidence_is_low_driving_straight_and_when_stationary_high_in_turns() {
     assert!(turn.len() > 5 && straight.len() > 5, "turn {} straight {}", turn.len(), straight.len());
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     assert!(mean(&turn) > 2.0 * mean(&straight), "turn {:.3} vs straight {:.3}", mean(&turn), mean(&straight));
-    // Stationary: no evidence at all.
-    let e = est.update(&Window::default(), false);
-    assert_eq!(e.confidence, 0.0);
-    assert!(e.yaw_rad.is_none());
+    // Stationary: no evidence at all, from the network or the default estimator.
+    for est in [&mut est, &mut MountnetEstimator::new(model)] {
+        let e = est.update(&Window::default(), false);
+        assert_eq!(e.confidence, 0.0);
+        assert!(e.yaw_rad.is_none());
+    }
 }
 
 #[test]
@@ -163,14 +169,16 @@ fn the_default_model_hands_over_to_the_classical_estimate() {
         match c.yaw_rad {
             // Before the classical estimator has an estimate: the network's evidence.
             None => {
-                assert_eq!((e.yaw_rad, e.vector, e.axis), (n.yaw_rad, n.vector, n.axis));
+                assert_eq!((e.yaw_rad, e.vector, e.axis, e.confidence), (n.yaw_rad, n.vector, n.axis, n.confidence));
+                assert!(!e.accumulated, "the network's window confidence is about one window");
                 before += 1;
             }
-            // After: the classical estimate alone, with the network's window confidence.
+            // After: the classical estimate alone, with its confidence, which
+            // the smoother publishes as it is.
             Some(psi) => {
                 assert_eq!(e.yaw_rad, Some(psi));
                 assert_eq!(e.axis, [0.0; 2]);
-                assert_eq!(e.confidence, n.confidence);
+                assert_eq!((e.confidence, e.accumulated), (c.confidence, true));
                 differs += (b.yaw_rad != Some(psi)) as usize;
                 after += 1;
             }
