@@ -107,6 +107,12 @@ pub struct ClassicalConfig {
     /// with |yaw rate| ≥ `straight_rad_s`), seconds of driving: sensor noise
     /// alone, which the low-pass correlates, must not give a direction.
     pub min_turning_s: f64,
+    /// Method `both`: without a kinematic estimate, the turn estimate speaks
+    /// alone only once the statistics hold this much turning, seconds of
+    /// driving. A car that brakes through its first, one-sided turn has a
+    /// forward force correlated with the yaw rate, which biases the turn
+    /// statistic towards forward; the kinematic fit tells the two apart.
+    pub turns_alone_min_turning_s: f64,
 }
 
 /// Samples in the moving average of [`ClassicalConfig::lowpass_s`].
@@ -132,6 +138,7 @@ impl ClassicalConfig {
             ("kinematic_min_vote", self.kinematic_min_vote),
             ("kinematic_gate_sigmas", self.kinematic_gate_sigmas),
             ("min_turning_s", self.min_turning_s),
+            ("turns_alone_min_turning_s", self.turns_alone_min_turning_s),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -190,6 +197,7 @@ impl Default for ClassicalConfig {
             kinematic_bias: true,
             lowpass_s: 0.5,
             min_turning_s: 8.0,
+            turns_alone_min_turning_s: 15.0,
         }
     }
 }
@@ -331,6 +339,7 @@ impl Stats {
                 }
                 // Opposite signs: the stronger vote.
                 (Some(t), Some(k)) => Some(if t.2 >= k.2 { t } else { k }),
+                (Some(t), None) => (self.n_t >= cfg.turns_alone_min_turning_s * OUTPUT_RATE_HZ).then_some(t),
                 (t, k) => t.or(k),
             },
         }

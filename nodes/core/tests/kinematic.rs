@@ -49,7 +49,6 @@ fn accelerating_curves_for(psi_deg: f64, seed: u64, samples: usize) -> Vec<[f32;
         .collect()
 }
 
-
 #[test]
 fn kinematic_fit_finds_the_mounting_where_acceleration_in_curves_biases_the_turn_statistic() {
     let cfg = |method| ClassicalConfig { method, ..ClassicalConfig::default() };
@@ -123,11 +122,12 @@ fn noise_only(seed: u64, samples: usize) -> Vec<[f32; 6]> {
 #[test]
 fn sensor_noise_alone_gives_no_estimate() {
     // The low-pass correlates the noise, so a weak turn statistic from noise
-    // alone could pass its σ test; the turning gate (`min_turning_s`) keeps it
-    // out. Without the gate some of these runs give an estimate.
+    // alone could pass its σ test; the turning gates (`min_turning_s`, and
+    // `turns_alone_min_turning_s` without a kinematic estimate) keep it out.
+    // Without them some of these runs give an estimate.
     let gated = (0..40).filter(|&seed| run(ClassicalConfig::default(), &noise_only(seed, 2400)).is_some()).count();
     assert_eq!(gated, 0, "{gated} of 40 noise-only drives gave an estimate");
-    let ungated = (0..40).filter(|&seed| run(ClassicalConfig { min_turning_s: 0.0, ..ClassicalConfig::default() }, &noise_only(seed, 2400)).is_some()).count();
+    let ungated = (0..40).filter(|&seed| run(ClassicalConfig { min_turning_s: 0.0, turns_alone_min_turning_s: 0.0, ..ClassicalConfig::default() }, &noise_only(seed, 2400)).is_some()).count();
     assert!(ungated > 0, "without the turning gate no noise-only drive gave an estimate: the test does not exercise the gate");
 }
 
@@ -164,4 +164,42 @@ fn the_bias_term_keeps_sensor_biases_from_fitting_as_a_speed() {
         }
     }
     assert!(without >= 4, "without the bias term only {without} of 6 drives gave a sign: the test does not exercise it");
+}
+
+/// The first seconds of a drive out of a car park: one long right-hand
+/// turn at a steady yaw rate of −0.22 rad/s while braking at 0.15 m/s²
+/// (speed 3 → 1.2 m/s), after a levelling that started in the turn and so
+/// took its mean lateral force for tilt (it is subtracted), plus white noise.
+/// As on the NEU drive MakiseYuki (a training drive).
+fn braking_in_one_turn(psi_deg: f64, seed: u64, samples: usize) -> Vec<[f32; 6]> {
+    let (sp, cp) = psi_deg.to_radians().sin_cos();
+    let (fwd, left) = ([cp, sp], [-sp, cp]);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut noise = |s: f64| s * (rng.gen::<f64>() - 0.5) * 12f64.sqrt();
+    let (w, a) = (-0.22, -0.15);
+    let speed = |t: f64| 3.0 + a * t;
+    let mean_lat = (0..samples).map(|i| speed(i as f64 * 0.05) * w).sum::<f64>() / samples as f64;
+    (0..samples)
+        .map(|i| {
+            let lat = speed(i as f64 * 0.05) * w - mean_lat;
+            [(a * fwd[0] + lat * left[0] + noise(0.1)) as f32, (a * fwd[1] + lat * left[1] + noise(0.1)) as f32, noise(0.2) as f32, noise(0.005) as f32, noise(0.005) as f32, (w + noise(0.003)) as f32]
+        })
+        .collect()
+}
+
+#[test]
+fn braking_through_a_first_one_sided_turn_gives_no_estimate_from_the_turns_alone() {
+    // The forward force times the yaw rate lies along the forward axis, so
+    // the turn statistic points forward and reads it as left: 90° off. The
+    // kinematic fit has no speed information at a constant yaw rate, so it
+    // gives none; `both` must wait (`turns_alone_min_turning_s`) rather than
+    // publish the turn statistic's answer.
+    for (i, psi) in [-135.0, -20.0, 70.0, 175.0].into_iter().enumerate() {
+        let drive = braking_in_one_turn(psi, 40 + i as u64, 240);
+        let both = |turns_alone_min_turning_s| run(ClassicalConfig { turns_alone_min_turning_s, ..ClassicalConfig::default() }, &drive);
+        let waited = both(ClassicalConfig::default().turns_alone_min_turning_s);
+        assert!(waited.is_none_or(|e| angle_diff_deg(e, psi).abs() < 10.0), "ψ = {psi}°: {waited:?} after 12 s braking in one turn");
+        let alone = both(0.0);
+        assert!(alone.is_some_and(|e| angle_diff_deg(e, psi).abs() > 45.0), "ψ = {psi}°: the turn statistics alone gave {alone:?}: the drive does not exercise their bias");
+    }
 }
