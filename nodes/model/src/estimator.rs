@@ -21,17 +21,21 @@ pub const DEFAULT_CLASSICAL_HANDOVER: bool = true;
 /// A trained network as an estimator.
 ///
 /// With the default (equivariant) model it is *learned plus classical*: the
-/// classical estimator runs alongside, and its current estimate, scaled by
-/// its confidence and by [`MountnetEstimator::classical_weight`], is added
-/// to the network's signed evidence every step. The classical turn
-/// statistics then settle the forward sign early (where one 5 s window
-/// knows little), and the network's axis evidence sharpens the angle.
+/// classical estimator runs alongside. By default the network's evidence
+/// speaks until the classical estimator has an estimate, and from then on
+/// the classical estimate alone ([`MountnetEstimator::with_handover`]).
+/// Without the handover the classical estimate, scaled by its confidence
+/// and by [`MountnetEstimator::classical_weight`], is added to the network's
+/// signed evidence every step.
 pub struct MountnetEstimator {
     model: Model,
     fast: Option<FastEquiNet>,
     classical: Option<Classical>,
     classical_weight: f64,
     handover: bool,
+    /// The classical estimator has had an estimate since the start (or the
+    /// last re-mount): with the handover, the network is done.
+    handed_over: bool,
     inv: Vec<f32>,
     basis: Vec<f32>,
     input: Vec<f32>,
@@ -49,7 +53,18 @@ impl MountnetEstimator {
     pub fn with_classical(model: Model, cfg: ClassicalConfig, weight: f64) -> Self {
         let classical = (matches!(model.net, Net::Equivariant(_)) && weight > 0.0).then(|| Classical::new(cfg));
         let fast = FastEquiNet::from_model(&model).ok();
-        MountnetEstimator { model, fast, classical, classical_weight: weight, handover: false, inv: vec![0.0; INV_CHANNELS * WINDOW_LEN], basis: vec![0.0; BASIS_ROWS * WINDOW_LEN], input: vec![0.0; CHANNELS * WINDOW_LEN], errors: 0 }
+        MountnetEstimator {
+            model,
+            fast,
+            classical,
+            classical_weight: weight,
+            handover: false,
+            handed_over: false,
+            inv: vec![0.0; INV_CHANNELS * WINDOW_LEN],
+            basis: vec![0.0; BASIS_ROWS * WINDOW_LEN],
+            input: vec![0.0; CHANNELS * WINDOW_LEN],
+            errors: 0,
+        }
     }
 
     /// Weight of the classical estimator's evidence.
@@ -60,7 +75,10 @@ impl MountnetEstimator {
     /// Hand over to the classical estimator: the network's evidence speaks
     /// until the classical estimator running alongside has an estimate, and
     /// from then on only the classical estimate does (times its confidence
-    /// and the classical weight). The network is good in the first seconds,
+    /// and the classical weight, with its confidence flagged as accumulated).
+    /// The handover holds when the classical estimate drops out for a step
+    /// (nothing is said; the network is not run) and is undone by a re-mount
+    /// the classical estimator declares. The network is good in the first seconds,
     /// where the classical statistics have nothing yet (error at 5 s on the
     /// validation drives 1.5° against 8.8°); later it only adds noise to
     /// the classical statistics (see the README, "What was tried").
@@ -154,6 +172,24 @@ impl Estimator for MountnetEstimator {
         }
         // A re-mount the classical estimator detected restarts the smoother too.
         let remount = classical.is_some_and(|c| c.remount);
+        if remount {
+            self.handed_over = false;
+        }
+        if self.handover {
+            if let Some(Evidence { yaw_rad: Some(psi), confidence, .. }) = classical {
+                // The classical estimate alone, with its confidence: the
+                // smoother publishes that one, not its evidence sum's.
+                self.handed_over = true;
+                let w = self.classical_weight * confidence;
+                return Evidence { yaw_rad: Some(psi), vector: [w * psi.cos(), w * psi.sin()], axis: [0.0; 2], confidence, remount, accumulated: true };
+            }
+            if self.handed_over {
+                // Handed over, and the classical statistics have no estimate
+                // this step: nothing new (the smoother holds), and no need to
+                // run the network.
+                return Evidence { remount, ..Evidence::default() };
+            }
+        }
         let mut ev = match self.infer(&window.data) {
             Ok(v) => self.evidence(v),
             Err(_) => {
@@ -164,11 +200,6 @@ impl Estimator for MountnetEstimator {
         ev.remount = remount;
         if let Some(Evidence { yaw_rad: Some(psi), confidence, .. }) = classical {
             let w = self.classical_weight * confidence;
-            if self.handover {
-                // The classical estimate alone, with its confidence: the
-                // smoother publishes that one, not its evidence sum's.
-                return Evidence { yaw_rad: Some(psi), vector: [w * psi.cos(), w * psi.sin()], axis: [0.0; 2], confidence, remount, accumulated: true };
-            }
             ev.vector = [ev.vector[0] + w * psi.cos(), ev.vector[1] + w * psi.sin()];
             // The window's confidence stays the network's own: how much this
             // window says (low stationary or straight at constant speed).
@@ -180,6 +211,7 @@ impl Estimator for MountnetEstimator {
 
     fn reset(&mut self) {
         // Windows are independent; the fused state lives in the smoother.
+        self.handed_over = false;
         if let Some(c) = self.classical.as_mut() {
             c.reset();
         }

@@ -1,7 +1,7 @@
 //! The shipped weights: they load, have the documented sizes, turn exactly
 //! with the mounting, and their confidence says when a window is informative.
 
-use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator};
+use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator, Evidence};
 use mountnet_core::pipeline::{ModelKind, PipelineConfig};
 use mountnet_core::window::Window;
 use mountnet_core::window::{STEP_LEN, WINDOW_LEN};
@@ -158,7 +158,7 @@ fn the_default_model_hands_over_to_the_classical_estimate() {
     let mut network = MountnetEstimator::with_classical(model.clone(), ClassicalConfig::default(), 0.0);
     let mut blended = MountnetEstimator::with_classical(model, ClassicalConfig::default(), est.classical_weight());
     let mut classical = Classical::new(ClassicalConfig::default());
-    let (mut before, mut after, mut differs) = (0, 0, 0);
+    let (mut before, mut after, mut differs, mut held) = (0, 0, 0, 0);
     // The first segment of the synthetic drive, stepped as the pipeline does.
     let drive = synth_drive(&SynthConfig::default(), 42);
     let cfg = PipelineConfig::default();
@@ -167,6 +167,12 @@ fn the_default_model_hands_over_to_the_classical_estimate() {
         let w = Window { data: t.window(0, start), new_samples: if start == 0 { WINDOW_LEN } else { STEP_LEN }, ..Window::default() };
         let (e, n, b, c) = (est.update(&w, true), network.update(&w, true), blended.update(&w, true), classical.update(&w, true));
         match c.yaw_rad {
+            // Handed over, and the classical estimate dropped out: nothing new
+            // (the smoother holds its estimate).
+            None if after > 0 => {
+                assert_eq!(e, Evidence::default());
+                held += 1;
+            }
             // Before the classical estimator has an estimate: the network's evidence.
             None => {
                 assert_eq!((e.yaw_rad, e.vector, e.axis, e.confidence), (n.yaw_rad, n.vector, n.axis, n.confidence));
@@ -184,6 +190,6 @@ fn the_default_model_hands_over_to_the_classical_estimate() {
             }
         }
     }
-    assert!(before > 0 && after > 20, "{before} windows before the classical estimate, {after} after");
+    assert!(before > 0 && after > 20, "{before} windows before the classical estimate, {after} after ({held} held)");
     assert!(differs > 0, "without the handover the output equals the classical estimate too: the test does not tell them apart");
 }
