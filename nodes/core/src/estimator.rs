@@ -107,11 +107,12 @@ pub struct ClassicalConfig {
     /// with |yaw rate| ≥ `straight_rad_s`), seconds of driving: sensor noise
     /// alone, which the low-pass correlates, must not give a direction.
     pub min_turning_s: f64,
-    /// Method `both`: without a kinematic estimate, the turn estimate speaks
-    /// alone only once the statistics hold this much turning, seconds of
-    /// driving. A car that brakes through its first, one-sided turn has a
-    /// forward force correlated with the yaw rate, which biases the turn
-    /// statistic towards forward; the kinematic fit tells the two apart.
+    /// Method `both`: without a kinematic estimate, the turn statistic counts
+    /// only once the statistics hold this much turning, seconds of driving
+    /// (the straight axis and the vertical evidence count as before). A car
+    /// that brakes through its first, one-sided turn has a forward force
+    /// correlated with the yaw rate, which biases the turn statistic towards
+    /// forward; the kinematic fit tells the two apart.
     pub turns_alone_min_turning_s: f64,
 }
 
@@ -270,9 +271,10 @@ impl Stats {
     /// The turn estimate: forward angle and its variance (rad²).
     ///
     /// Σ a_h ω_z points to the vehicle's left (a_lat = v·ω_z), so forward is
-    /// that direction turned by −90°.
-    fn turn_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
-        if self.n_t < cfg.min_turning_s * OUTPUT_RATE_HZ {
+    /// that direction turned by −90°. None before `min_turning_s` seconds
+    /// of turning.
+    fn turn_estimate(&self, cfg: &ClassicalConfig, min_turning_s: f64) -> Option<(f64, f64)> {
+        if self.n_t < min_turning_s * OUTPUT_RATE_HZ {
             return None;
         }
         direction_estimate(self.c, self.m, cfg.correlation_samples).map(|(lat, var)| (wrap_pi(lat - std::f64::consts::FRAC_PI_2), var))
@@ -324,9 +326,9 @@ impl Stats {
     /// turn estimate alone gave it (its variance then covers the sign).
     fn estimate_with_vote(&self, cfg: &ClassicalConfig) -> Option<(f64, f64, f64)> {
         match cfg.method {
-            ClassicalMethod::Turns => self.turns_estimate(cfg),
+            ClassicalMethod::Turns => self.turns_estimate(cfg, cfg.min_turning_s),
             ClassicalMethod::Kinematic => self.kin.estimate(cfg),
-            ClassicalMethod::Both => match (self.turns_estimate(cfg), self.kin.estimate(cfg)) {
+            ClassicalMethod::Both => match (self.turns_estimate(cfg, cfg.min_turning_s), self.kin.estimate(cfg)) {
                 // Fused where they agree within their σ. Where they do not, the
                 // kinematic fit wins: its model holds the turn statistics'
                 // one (a_long uncorrelated with the yaw rate) as a special case.
@@ -339,15 +341,19 @@ impl Stats {
                 }
                 // Opposite signs: the stronger vote.
                 (Some(t), Some(k)) => Some(if t.2 >= k.2 { t } else { k }),
-                (Some(t), None) => (self.n_t >= cfg.turns_alone_min_turning_s * OUTPUT_RATE_HZ).then_some(t),
+                // Without a kinematic estimate the turn statistic needs
+                // more turning (the straight axis and the vertical evidence
+                // do not).
+                (Some(_), None) => self.turns_estimate(cfg, cfg.min_turning_s.max(cfg.turns_alone_min_turning_s)),
                 (t, k) => t.or(k),
             },
         }
     }
 
-    /// The turn, straight-axis and vertical statistics' estimate, with its vote.
-    fn turns_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64, f64)> {
-        let turn = self.turn_estimate(cfg).filter(|(_, var)| var.sqrt() <= cfg.min_turn_sigma_deg.to_radians());
+    /// The turn, straight-axis and vertical statistics' estimate, with its
+    /// vote; the turn statistic counts after `min_turning_s` of turning.
+    fn turns_estimate(&self, cfg: &ClassicalConfig, min_turning_s: f64) -> Option<(f64, f64, f64)> {
+        let turn = self.turn_estimate(cfg, min_turning_s).filter(|(_, var)| var.sqrt() <= cfg.min_turn_sigma_deg.to_radians());
         let vertical = self.vertical_estimate(cfg);
         let Some((axis, var_a)) = self.axis_estimate(cfg) else { return turn.map(|(psi, var)| (psi, var, f64::INFINITY)) };
         let vote = |e: Option<(f64, f64)>| e.map_or(0.0, |(psi, var)| wrap_pi(psi - axis).cos() / var.sqrt().max(1e-6));
