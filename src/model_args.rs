@@ -39,6 +39,9 @@ pub struct ModelArgs {
     /// Default model: hand over to the classical estimator once it has an estimate (the network's evidence only before)
     #[arg(long, value_name = "BOOL", default_value_t = mountnet_model::estimator::DEFAULT_CLASSICAL_HANDOVER, action = clap::ArgAction::Set)]
     pub classical_handover: bool,
+    /// Default model: the least classical confidence for the handover (0–1); before it a weak classical estimate is blended into the network's evidence.
+    #[arg(long, value_name = "C", default_value_t = mountnet_model::estimator::DEFAULT_HANDOVER_MIN_CONFIDENCE)]
+    pub handover_min_confidence: f64,
     /// Fusion smoother: evidence for the forward sign needed before the first estimate.
     #[arg(long, value_name = "E")]
     pub min_sign_evidence: Option<f64>,
@@ -105,6 +108,9 @@ impl ModelArgs {
         cl.vertical_lowpass_s = self.vertical_lowpass_s.unwrap_or(cl.vertical_lowpass_s);
         cl.vertical_min_vote = self.vertical_min_vote.unwrap_or(cl.vertical_min_vote);
         cfg.classical.check()?;
+        if !(0.0..=1.0).contains(&self.handover_min_confidence) {
+            return Err(format!("--handover-min-confidence {}: must be a number from 0 to 1", self.handover_min_confidence));
+        }
         let mut cfg = self.params.iter().try_fold(cfg, |c, kv| apply_param(&c, kv))?;
         let model = mountnet_model::load_model_for(&cfg, self.weights.as_deref())?;
         if let (Some(m), Some(_), SmootherMode::Auto) = (&model, &self.weights, cfg.smoother.mode) {
@@ -115,6 +121,11 @@ impl ModelArgs {
             };
         }
         Ok((cfg, model))
+    }
+
+    /// The default model's handover: none, or its least classical confidence.
+    pub fn handover(&self) -> Option<f64> {
+        self.classical_handover.then_some(self.handover_min_confidence)
     }
 
     /// A short name for reports: `classical`, `mountnet/default`, `mountnet/paper` or the weights file.

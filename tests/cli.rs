@@ -224,6 +224,7 @@ fn bad_inputs_give_one_line_errors() {
     // A weights file that is not one (here an MCAP file) names the file and says why.
     assert_clean_error(&mountnet(&["estimate", f.to_str().unwrap(), "--weights", garbage.to_str().unwrap()]), &["garbage.mcap", "not a safetensors"]);
     assert_clean_error(&mountnet(&["eval", "--data", missing.to_str().unwrap()]), &["nope.csv"]);
+    assert_clean_error(&mountnet(&["estimate", f.to_str().unwrap(), "--estimator", "mountnet", "--handover-min-confidence", "1.5"]), &["--handover-min-confidence 1.5", "from 0 to 1"]);
     std::fs::remove_dir_all(&d).ok();
 }
 

@@ -18,6 +18,11 @@ pub const DEFAULT_CLASSICAL_WEIGHT: f64 = 2.0;
 /// has an estimate (see [`MountnetEstimator::with_handover`]).
 pub const DEFAULT_CLASSICAL_HANDOVER: bool = true;
 
+/// The least classical confidence at which the default model hands over
+/// (see [`MountnetEstimator::with_handover_min_confidence`]; chosen on the
+/// training and validation drives, see the README).
+pub const DEFAULT_HANDOVER_MIN_CONFIDENCE: f64 = 0.5;
+
 /// A trained network as an estimator.
 ///
 /// With the default (equivariant) model it is *learned plus classical*: the
@@ -33,8 +38,9 @@ pub struct MountnetEstimator {
     classical: Option<Classical>,
     classical_weight: f64,
     handover: bool,
-    /// The classical estimator has had an estimate since the start (or the
-    /// last re-mount): with the handover, the network is done.
+    handover_min_confidence: f64,
+    /// The classical estimator has had a confident enough estimate since the
+    /// start (or the last re-mount): with the handover, the network is done.
     handed_over: bool,
     inv: Vec<f32>,
     basis: Vec<f32>,
@@ -59,6 +65,7 @@ impl MountnetEstimator {
             classical,
             classical_weight: weight,
             handover: false,
+            handover_min_confidence: DEFAULT_HANDOVER_MIN_CONFIDENCE,
             handed_over: false,
             inv: vec![0.0; INV_CHANNELS * WINDOW_LEN],
             basis: vec![0.0; BASIS_ROWS * WINDOW_LEN],
@@ -76,6 +83,8 @@ impl MountnetEstimator {
     /// until the classical estimator running alongside has an estimate, and
     /// from then on only the classical estimate does (times its confidence
     /// and the classical weight, with its confidence flagged as accumulated).
+    /// It happens once the classical confidence reaches
+    /// [`MountnetEstimator::with_handover_min_confidence`].
     /// The handover holds when the classical estimate drops out for a step
     /// (nothing is said; the network is not run) and is undone by a re-mount
     /// the classical estimator declares. The network is good in the first seconds,
@@ -90,6 +99,22 @@ impl MountnetEstimator {
     /// Whether it hands over to the classical estimator.
     pub fn handover(&self) -> bool {
         self.handover
+    }
+
+    /// Hand over only once the classical estimate's confidence reaches `c`
+    /// (in [0, 1]; default [`DEFAULT_HANDOVER_MIN_CONFIDENCE`]). Before, a
+    /// classical estimate is blended into the network's evidence as without
+    /// the handover: the network is better than a weak classical estimate in
+    /// the first seconds (train / val smoothed MAE 1.87 / 2.03° with `c` = 0,
+    /// 1.75 / 2.00° with 0.5).
+    pub fn with_handover_min_confidence(mut self, c: f64) -> Self {
+        self.handover_min_confidence = c;
+        self
+    }
+
+    /// The least classical confidence for the handover.
+    pub fn handover_min_confidence(&self) -> f64 {
+        self.handover_min_confidence
     }
 
     /// The model.
@@ -176,7 +201,8 @@ impl Estimator for MountnetEstimator {
             self.handed_over = false;
         }
         if self.handover {
-            if let Some(Evidence { yaw_rad: Some(psi), confidence, .. }) = classical {
+            let confident = |c: &Evidence| self.handed_over || c.confidence >= self.handover_min_confidence;
+            if let Some(Evidence { yaw_rad: Some(psi), confidence, .. }) = classical.filter(confident) {
                 // The classical estimate alone, with its confidence: the
                 // smoother publishes that one, not its evidence sum's.
                 self.handed_over = true;
@@ -186,7 +212,8 @@ impl Estimator for MountnetEstimator {
             if self.handed_over {
                 // Handed over, and the classical statistics have no estimate
                 // this step: nothing new (the smoother holds), and no need to
-                // run the network.
+                // run the network. (Before the handover a weak classical
+                // estimate is blended in below.)
                 return Evidence { remount, ..Evidence::default() };
             }
         }

@@ -153,43 +153,57 @@ fn streamed_windows_give_exactly_the_full_pass() {
 #[test]
 fn the_default_model_hands_over_to_the_classical_estimate() {
     let model = mountnet_model::shipped_model(ModelKind::Default).unwrap();
-    let mut est = MountnetEstimator::new(model.clone());
-    assert!(est.handover());
-    let mut network = MountnetEstimator::with_classical(model.clone(), ClassicalConfig::default(), 0.0);
-    let mut blended = MountnetEstimator::with_classical(model, ClassicalConfig::default(), est.classical_weight());
-    let mut classical = Classical::new(ClassicalConfig::default());
-    let (mut before, mut after, mut differs, mut held) = (0, 0, 0, 0);
-    // The first segment of the synthetic drive, stepped as the pipeline does.
-    let drive = synth_drive(&SynthConfig::default(), 42);
+    let min_confidence = MountnetEstimator::new(model.clone()).handover_min_confidence();
+    assert!(min_confidence > 0.0 && min_confidence < 1.0);
+    let (mut before, mut weak, mut after, mut differs, mut held) = (0, 0, 0, 0, 0);
+    // The synthetic drive's first segment and a bundled real drive, stepped as the pipeline does.
     let cfg = PipelineConfig::default();
-    let t = track_from_samples("synth", 0.0, 1.0, &drive.samples, cfg.preprocess, &cfg.motion);
-    for start in (0..t.segments[0].len().saturating_sub(WINDOW_LEN)).step_by(STEP_LEN) {
-        let w = Window { data: t.window(0, start), new_samples: if start == 0 { WINDOW_LEN } else { STEP_LEN }, ..Window::default() };
-        let (e, n, b, c) = (est.update(&w, true), network.update(&w, true), blended.update(&w, true), classical.update(&w, true));
-        match c.yaw_rad {
-            // Handed over, and the classical estimate dropped out: nothing new
-            // (the smoother holds its estimate).
-            None if after > 0 => {
-                assert_eq!(e, Evidence::default());
-                held += 1;
-            }
-            // Before the classical estimator has an estimate: the network's evidence.
-            None => {
-                assert_eq!((e.yaw_rad, e.vector, e.axis, e.confidence), (n.yaw_rad, n.vector, n.axis, n.confidence));
-                assert!(!e.accumulated, "the network's window confidence is about one window");
-                before += 1;
-            }
-            // After: the classical estimate alone, with its confidence, which
-            // the smoother publishes as it is.
-            Some(psi) => {
-                assert_eq!(e.yaw_rad, Some(psi));
-                assert_eq!(e.axis, [0.0; 2]);
-                assert_eq!((e.confidence, e.accumulated), (c.confidence, true));
-                differs += (b.yaw_rad != Some(psi)) as usize;
-                after += 1;
+    let recording = concat!(env!("CARGO_MANIFEST_DIR"), "/../../recordings/kitti_2011_09_26_drive_0029.mcap");
+    let real = mountnet_core::mcap_io::read_drive_mcap(std::path::Path::new(recording)).unwrap_or_else(|e| panic!("{recording}: {e}")).samples;
+    for samples in [synth_drive(&SynthConfig::default(), 42).samples, real] {
+        let mut est = MountnetEstimator::new(model.clone());
+        assert!(est.handover());
+        let mut network = MountnetEstimator::with_classical(model.clone(), ClassicalConfig::default(), 0.0);
+        let mut blended = MountnetEstimator::with_classical(model.clone(), ClassicalConfig::default(), est.classical_weight());
+        let mut classical = Classical::new(ClassicalConfig::default());
+        let t = track_from_samples("drive", 0.0, 1.0, &samples, cfg.preprocess, &cfg.motion);
+        let mut handed_over = false;
+        for start in (0..t.segments[0].len().saturating_sub(WINDOW_LEN)).step_by(STEP_LEN) {
+            let w = Window { data: t.window(0, start), new_samples: if start == 0 { WINDOW_LEN } else { STEP_LEN }, ..Window::default() };
+            let (e, n, b, c) = (est.update(&w, true), network.update(&w, true), blended.update(&w, true), classical.update(&w, true));
+            match c.yaw_rad {
+                // Handed over, and the classical estimate dropped out: nothing
+                // new (the smoother holds its estimate).
+                None if handed_over => {
+                    assert_eq!(e, Evidence::default());
+                    held += 1;
+                }
+                // Before the classical estimator has an estimate: the network's evidence.
+                None => {
+                    assert_eq!((e.yaw_rad, e.vector, e.axis, e.confidence), (n.yaw_rad, n.vector, n.axis, n.confidence));
+                    assert!(!e.accumulated, "the network's window confidence is about one window");
+                    before += 1;
+                }
+                // A classical estimate too weak for the handover: blended into
+                // the network's evidence, as without the handover.
+                Some(_) if !handed_over && c.confidence < min_confidence => {
+                    assert_eq!((e.yaw_rad, e.vector, e.axis, e.accumulated), (b.yaw_rad, b.vector, b.axis, false));
+                    weak += 1;
+                }
+                // After: the classical estimate alone, with its confidence,
+                // which the smoother publishes as it is (also when it weakens
+                // again).
+                Some(psi) => {
+                    handed_over = true;
+                    assert_eq!(e.yaw_rad, Some(psi));
+                    assert_eq!(e.axis, [0.0; 2]);
+                    assert_eq!((e.confidence, e.accumulated), (c.confidence, true));
+                    differs += (b.yaw_rad != Some(psi)) as usize;
+                    after += 1;
+                }
             }
         }
     }
-    assert!(before > 0 && after > 20, "{before} windows before the classical estimate, {after} after ({held} held)");
+    assert!(before > 0 && weak > 0 && after > 20, "{before} windows before the classical estimate, {weak} with a weak one, {after} after ({held} held)");
     assert!(differs > 0, "without the handover the output equals the classical estimate too: the test does not tell them apart");
 }
