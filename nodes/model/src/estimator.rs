@@ -15,7 +15,7 @@ use crate::weights::{Model, ModelError, Net};
 pub const DEFAULT_CLASSICAL_WEIGHT: f64 = 2.0;
 
 /// Whether the default model hands over to the classical estimator once that
-/// has an estimate (see [`MountnetEstimator::with_handover`]).
+/// has a confident estimate (see [`MountnetEstimator::with_handover`]).
 pub const DEFAULT_CLASSICAL_HANDOVER: bool = true;
 
 /// The least classical confidence at which the default model hands over
@@ -27,8 +27,9 @@ pub const DEFAULT_HANDOVER_MIN_CONFIDENCE: f64 = 0.5;
 ///
 /// With the default (equivariant) model it is *learned plus classical*: the
 /// classical estimator runs alongside. By default the network's evidence
-/// speaks until the classical estimator has an estimate, and from then on
-/// the classical estimate alone ([`MountnetEstimator::with_handover`]).
+/// speaks (with a weak classical estimate blended in) until the classical
+/// estimate is confident enough, and from then on the classical estimate
+/// alone ([`MountnetEstimator::with_handover`]).
 /// Without the handover the classical estimate, scaled by its confidence
 /// and by [`MountnetEstimator::classical_weight`], is added to the network's
 /// signed evidence every step.
