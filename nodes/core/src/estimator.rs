@@ -328,25 +328,27 @@ impl Stats {
         match cfg.method {
             ClassicalMethod::Turns => self.turns_estimate(cfg, cfg.min_turning_s),
             ClassicalMethod::Kinematic => self.kin.estimate(cfg),
-            ClassicalMethod::Both => match (self.turns_estimate(cfg, cfg.min_turning_s), self.kin.estimate(cfg)) {
-                // Fused where they agree within their σ. Where they do not, the
-                // kinematic fit wins: its model holds the turn statistics'
-                // one (a_long uncorrelated with the yaw rate) as a special case.
-                (Some(t), Some(k)) if wrap_pi(t.0 - k.0).abs() <= std::f64::consts::FRAC_PI_2 => {
-                    if wrap_pi(t.0 - k.0).abs() > cfg.kinematic_gate_sigmas * (t.1 + k.1).sqrt() {
-                        return Some(k);
+            ClassicalMethod::Both => {
+                let kin = self.kin.estimate(cfg);
+                // Without a kinematic estimate the turn statistic needs more
+                // turning (the straight axis and the vertical evidence do not).
+                let gate = if kin.is_some() { cfg.min_turning_s } else { cfg.min_turning_s.max(cfg.turns_alone_min_turning_s) };
+                match (self.turns_estimate(cfg, gate), kin) {
+                    // Fused where they agree within their σ. Where they do not, the
+                    // kinematic fit wins: its model holds the turn statistics'
+                    // one (a_long uncorrelated with the yaw rate) as a special case.
+                    (Some(t), Some(k)) if wrap_pi(t.0 - k.0).abs() <= std::f64::consts::FRAC_PI_2 => {
+                        if wrap_pi(t.0 - k.0).abs() > cfg.kinematic_gate_sigmas * (t.1 + k.1).sqrt() {
+                            return Some(k);
+                        }
+                        let (psi, var) = fuse((t.0, t.1), (k.0, k.1));
+                        Some((psi, var, t.2.max(k.2)))
                     }
-                    let (psi, var) = fuse((t.0, t.1), (k.0, k.1));
-                    Some((psi, var, t.2.max(k.2)))
+                    // Opposite signs: the stronger vote.
+                    (Some(t), Some(k)) => Some(if t.2 >= k.2 { t } else { k }),
+                    (t, k) => t.or(k),
                 }
-                // Opposite signs: the stronger vote.
-                (Some(t), Some(k)) => Some(if t.2 >= k.2 { t } else { k }),
-                // Without a kinematic estimate the turn statistic needs
-                // more turning (the straight axis and the vertical evidence
-                // do not).
-                (Some(_), None) => self.turns_estimate(cfg, cfg.min_turning_s.max(cfg.turns_alone_min_turning_s)),
-                (t, k) => t.or(k),
-            },
+            }
         }
     }
 
