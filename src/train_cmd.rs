@@ -60,6 +60,10 @@ pub struct TrainArgs {
     /// Paper model: loss (cos or mse).
     #[arg(long, value_parser = parse_loss)]
     pub loss: Option<Loss>,
+    /// Paper model: seconds of samples the network sees per call (5 = the
+    /// paper's window; 10, 20, … as in its Fig. 10; a multiple of 0.5 s up to 60).
+    #[arg(long)]
+    pub window_s: Option<f32>,
     /// Default model: windows per fused item.
     #[arg(long)]
     pub fused: Option<usize>,
@@ -130,6 +134,7 @@ pub fn config_of(a: &TrainArgs) -> TrainConfig {
         fused: a.fused.unwrap_or(d.fused),
         gyro_scale: a.gyro_scale.unwrap_or(d.gyro_scale),
         loss: a.loss.unwrap_or(d.loss),
+        window_s: a.window_s.unwrap_or(d.window_s),
         max_steps: a.max_steps.unwrap_or(0),
         augment: AugmentConfig { copies: a.augment_copies.unwrap_or(d.augment.copies), ..d.augment },
         ..d
@@ -145,6 +150,8 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.data.is_dir(), "{}: not a folder", a.data.display());
     let split = Split::load(&a.split).map_err(anyhow::Error::msg)?;
     let cfg = config_of(&a);
+    let window = mountnet_model::weights::ModelInfo { window_s: cfg.window_s, ..mountnet_model::weights::ModelInfo::new(cfg.arch) };
+    window.check_window().map_err(|e| anyhow::anyhow!("--window-s: {e}"))?;
     let mut files = Vec::new();
     crate::eval_cmd::find_drives(&a.data, &mut files)?;
     anyhow::ensure!(!files.is_empty(), "{}: no .csv or .mcap drive found", a.data.display());

@@ -116,3 +116,33 @@ fn training_smoke_run_writes_weights_report_and_resumes() {
     assert!(y.is_finite());
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// `--window-s` trains the paper's model on longer windows (its Fig. 10):
+/// the file records the window, `estimate --weights` runs it, and a window
+/// the model cannot take fails with one line before any data is read.
+#[test]
+fn training_a_longer_paper_window_records_it_and_bad_windows_fail_clearly() {
+    let d = tmpdir("train-long");
+    let data = d.join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    for f in ["kitti_2011_10_03_drive_0047.mcap", "kitti_2011_09_26_drive_0029.mcap"] {
+        std::fs::copy(root().join("recordings").join(f), data.join(f)).unwrap();
+    }
+    let split = d.join("split.json");
+    std::fs::write(&split, r#"{"train":["kitti_2011_10_03_drive_0047"],"val":["kitti_2011_09_26_drive_0029"],"test":[]}"#).unwrap();
+    let out_w = d.join("long.safetensors").display().to_string();
+    let (data_s, split_s) = (data.display().to_string(), split.display().to_string());
+    let args = |model: &'static str, window: &'static str| vec!["train", "--data", &data_s, "--out", &out_w, "--split", &split_s, "--model", model, "--window-s", window, "--epochs", "1", "--max-steps", "2", "--augment-copies", "0", "--batch", "4"];
+    let out = mountnet(&args("paper", "10"));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("long.report.json")).unwrap()).unwrap();
+    assert_eq!(report["report"]["config"]["window_s"], 10.0);
+    let y = final_yaw(&["estimate", &recording("kitti_2011_10_03_drive_0047.mcap"), "--estimator", "mountnet", "--model", "paper", "--weights", &out_w, "--json"]);
+    assert!(y.is_finite());
+    for (model, window, says) in [("default", "10", "equivariant model runs on 5 s windows only"), ("paper", "7.3", "multiple of 0.5 s"), ("paper", "90", "multiple of 0.5 s")] {
+        let out = mountnet(&args(model, window));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && stderr.contains("--window-s") && stderr.contains(says) && !stderr.contains("panicked"), "{model} {window}: {stderr}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}

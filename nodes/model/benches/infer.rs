@@ -9,7 +9,10 @@
 //!   window's first two layers: the per-step cost in the pipeline;
 //! - `infer/default/candle_batch1`: the default model through candle;
 //! - `infer/<model>/batch256`: 256 windows in one forward (throughput);
-//! - `infer/default/features`: the feature computation alone.
+//! - `infer/default/features`: the feature computation alone;
+//! - `infer/paper_<N>s/batch1` (p50/p99 only): the paper's network on a
+//!   longer window of N s (its Fig. 10; fresh weights, the cost does not
+//!   depend on them).
 //!
 //! Run with one thread for the per-core figures:
 //! `RAYON_NUM_THREADS=1 cargo bench -p mountnet-model --bench infer`.
@@ -21,7 +24,8 @@ use mountnet_core::window::{CHANNELS, WINDOW_LEN};
 use mountnet_model::estimator::MountnetEstimator;
 use mountnet_model::fast::FastEquiNet;
 use mountnet_model::features::{equivariant_input, paper_input, smooth_window, BASIS_ROWS, INV_CHANNELS};
-use mountnet_model::weights::Net;
+use mountnet_model::arch::Arch;
+use mountnet_model::weights::{Model, ModelInfo, Net};
 
 
 fn bench(c: &mut Criterion) {
@@ -113,6 +117,21 @@ fn percentiles() {
             let q = |p: f64| t[((t.len() as f64 * p) as usize).min(t.len() - 1)];
             println!("infer/{name}/{label} latency over {} calls: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs (threads: {})", t.len(), q(0.5), q(0.99), q(1.0), candle_core::utils::get_num_threads());
         }
+    }
+    for window_s in [10.0f32, 20.0] {
+        let info = ModelInfo { gyro_scale: 10.0, window_s, ..ModelInfo::new(Arch::Paper) };
+        let mut est = MountnetEstimator::new(Model::new(info, 1).unwrap());
+        let samples: Vec<[f32; CHANNELS]> = (0..(window_s * 20.0) as usize / WINDOW_LEN).flat_map(|i| smooth_window(WINDOW_LEN * i)).collect();
+        let mut t: Vec<f64> = (0..5_000)
+            .map(|_| {
+                let t0 = std::time::Instant::now();
+                std::hint::black_box(est.infer_paper(std::hint::black_box(&samples)).unwrap());
+                t0.elapsed().as_secs_f64() * 1e6
+            })
+            .collect();
+        t.sort_by(|a, b| a.total_cmp(b));
+        let q = |p: f64| t[((t.len() as f64 * p) as usize).min(t.len() - 1)];
+        println!("infer/paper_{window_s}s/batch1 latency over {} calls: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs (threads: {})", t.len(), q(0.5), q(0.99), q(1.0), candle_core::utils::get_num_threads());
     }
 }
 

@@ -142,6 +142,14 @@ impl Track {
         w
     }
 
+    /// The `len` samples of segment `seg` that end where the 5 s window at
+    /// `start` ends (a longer network window, [`crate::weights::ModelInfo::window_s`]);
+    /// `None` when the segment does not reach back that far.
+    pub fn samples_ending(&self, seg: usize, start: usize, len: usize) -> Option<&[[f32; CHANNELS]]> {
+        let end = start + WINDOW_LEN;
+        self.segments.get(seg).filter(|s| end <= s.len() && end >= len).map(|s| &s[end - len..end])
+    }
+
     /// Whether the window at (`seg`, `start`) exists and is moving.
     pub fn usable(&self, seg: usize, start: usize) -> bool {
         start % HOP == 0 && self.moving.get(seg).and_then(|m| m.get(start / HOP)).copied().unwrap_or(false)

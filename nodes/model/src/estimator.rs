@@ -43,10 +43,60 @@ pub struct MountnetEstimator {
     /// The classical estimator has had a confident enough estimate since the
     /// start (or the last re-mount): with the handover, the network is done.
     handed_over: bool,
+    /// The paper's model with a window longer than 5 s: the samples it needs.
+    history: Option<SampleHistory>,
     inv: Vec<f32>,
     basis: Vec<f32>,
     input: Vec<f32>,
     errors: u64,
+}
+
+/// The newest levelled samples of the current segment, up to a capacity,
+/// fed window by window: what a network with a window longer than the
+/// pipeline's 5 s sees. A new segment, or a window whose sequence number
+/// does not follow on (a dropped window), starts it again from that window.
+/// Allocation-free after construction.
+#[derive(Clone, Debug)]
+pub struct SampleHistory {
+    samples: Vec<[f32; CHANNELS]>,
+    capacity: usize,
+    last: Option<(u32, u64)>,
+}
+
+impl SampleHistory {
+    /// An empty history of at most `capacity` samples (at least one window).
+    pub fn new(capacity: usize) -> Self {
+        let capacity = capacity.max(WINDOW_LEN);
+        SampleHistory { samples: Vec::with_capacity(capacity + WINDOW_LEN), capacity, last: None }
+    }
+
+    /// Take in a window's new samples (all of it after a break).
+    pub fn push(&mut self, w: &Window) {
+        let follows = self.last.is_some_and(|(seg, seq)| seg == w.segment && w.seq == seq + w.new_samples as u64) && w.new_samples < WINDOW_LEN;
+        if follows {
+            self.samples.extend_from_slice(w.fresh());
+        } else {
+            self.samples.clear();
+            self.samples.extend_from_slice(&w.data);
+        }
+        if self.samples.len() > self.capacity {
+            let drop = self.samples.len() - self.capacity;
+            self.samples.drain(..drop);
+        }
+        self.last = Some((w.segment, w.seq));
+    }
+
+    /// The samples, oldest first: the capacity once the segment is long
+    /// enough, fewer (at least one window) before.
+    pub fn samples(&self) -> &[[f32; CHANNELS]] {
+        &self.samples
+    }
+
+    /// Forget everything.
+    pub fn clear(&mut self) {
+        self.samples.clear();
+        self.last = None;
+    }
 }
 
 impl MountnetEstimator {
@@ -60,6 +110,8 @@ impl MountnetEstimator {
     pub fn with_classical(model: Model, cfg: ClassicalConfig, weight: f64) -> Self {
         let classical = (matches!(model.net, Net::Equivariant(_)) && weight > 0.0).then(|| Classical::new(cfg));
         let fast = FastEquiNet::from_model(&model).ok();
+        let len = model.info.window_len();
+        let history = (matches!(model.net, Net::Paper(_)) && len > WINDOW_LEN).then(|| SampleHistory::new(len));
         MountnetEstimator {
             model,
             fast,
@@ -68,9 +120,10 @@ impl MountnetEstimator {
             handover: false,
             handover_min_confidence: DEFAULT_HANDOVER_MIN_CONFIDENCE,
             handed_over: false,
+            history,
             inv: vec![0.0; INV_CHANNELS * WINDOW_LEN],
             basis: vec![0.0; BASIS_ROWS * WINDOW_LEN],
-            input: vec![0.0; CHANNELS * WINDOW_LEN],
+            input: vec![0.0; CHANNELS * len.max(WINDOW_LEN)],
             errors: 0,
         }
     }
@@ -144,11 +197,7 @@ impl MountnetEstimator {
     pub fn infer_candle(&mut self, data: &[[f32; CHANNELS]; WINDOW_LEN]) -> Result<[f32; 4], ModelError> {
         let dev = Device::Cpu;
         let v = match &self.model.net {
-            Net::Paper(net) => {
-                paper_input(data, self.model.info.gyro_scale, &mut self.input);
-                let x = Tensor::from_slice(&self.input, (1, CHANNELS, WINDOW_LEN), &dev)?;
-                net.forward_t(&x, false)?.1.flatten_all()?.to_vec1::<f32>()?
-            }
+            Net::Paper(_) => return self.infer_paper(data),
             Net::Equivariant(net) => {
                 equivariant_input(data, &mut self.inv, &mut self.basis);
                 let i = Tensor::from_slice(&self.inv, (1, INV_CHANNELS, WINDOW_LEN), &dev)?;
@@ -157,6 +206,22 @@ impl MountnetEstimator {
             }
         };
         Ok([v[0], v[1], v.get(2).copied().unwrap_or(0.0), v.get(3).copied().unwrap_or(0.0)])
+    }
+
+    /// The paper's model on `samples` (5 s or more, oldest first): its
+    /// (cos, sin) head, then two zeros.
+    pub fn infer_paper(&mut self, samples: &[[f32; CHANNELS]]) -> Result<[f32; 4], ModelError> {
+        let Net::Paper(net) = &self.model.net else {
+            return Err(ModelError::Invalid { path: "model".into(), msg: "infer_paper needs the paper's model".into() });
+        };
+        let n = samples.len();
+        if n < WINDOW_LEN || n > self.input.len() / CHANNELS {
+            return Err(ModelError::Invalid { path: "model".into(), msg: format!("{n} samples for a network of {} s windows", self.model.info.window_s) });
+        }
+        paper_input(samples, self.model.info.gyro_scale, &mut self.input);
+        let x = Tensor::from_slice(&self.input[..CHANNELS * n], (1, CHANNELS, n), &Device::Cpu)?;
+        let v = net.forward_t(&x, false)?.1.flatten_all()?.to_vec1::<f32>()?;
+        Ok([v[0], v[1], 0.0, 0.0])
     }
 
     /// Turn a raw output into evidence.
@@ -192,6 +257,9 @@ impl Estimator for MountnetEstimator {
 
     fn update(&mut self, window: &Window, moving: bool) -> Evidence {
         let classical = self.classical.as_mut().map(|c| c.update(window, moving));
+        if let Some(h) = self.history.as_mut() {
+            h.push(window);
+        }
         if !moving {
             // Stationary: no information; the smoother holds its estimate.
             return Evidence::default();
@@ -218,7 +286,16 @@ impl Estimator for MountnetEstimator {
                 return Evidence { remount, ..Evidence::default() };
             }
         }
-        let mut ev = match self.infer(&window.data) {
+        let out = match self.history.take() {
+            // A longer window: the newest samples of the segment, up to its length.
+            Some(h) => {
+                let out = self.infer_paper(h.samples());
+                self.history = Some(h);
+                out
+            }
+            None => self.infer(&window.data),
+        };
+        let mut ev = match out {
             Ok(v) => self.evidence(v),
             Err(_) => {
                 self.errors += 1;
@@ -240,8 +317,92 @@ impl Estimator for MountnetEstimator {
     fn reset(&mut self) {
         // Windows are independent; the fused state lives in the smoother.
         self.handed_over = false;
+        if let Some(h) = self.history.as_mut() {
+            h.clear();
+        }
         if let Some(c) = self.classical.as_mut() {
             c.reset();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arch::Arch;
+    use crate::weights::ModelInfo;
+    use mountnet_core::message::LevelSample;
+    use mountnet_core::window::{Step, Windower};
+
+    /// Windows of a segment whose samples count up (acc x = sample index).
+    fn windows(first_seq: u64, n: u64, segment: u32, acc_y: impl Fn(u64) -> f32) -> Vec<Window> {
+        let mut wd = Windower::new();
+        let mut out = Vec::new();
+        for i in first_seq..first_seq + n {
+            let s = LevelSample { t_ns: i * 50_000_000, seq: i, acc: [i as f32, acc_y(i), 0.1 * (i as f32 * 0.3).sin()], gyro: [0.0, 0.0, 0.05 * (i as f32 * 0.1).cos()], segment, ..Default::default() };
+            if wd.push(&s) == Some(Step::Full) {
+                out.push(wd.window().clone());
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn history_keeps_the_newest_samples_and_restarts_on_a_break() {
+        let mut h = SampleHistory::new(400);
+        let w = windows(0, 600, 0, |_| 0.0);
+        for (k, win) in w.iter().enumerate() {
+            h.push(win);
+            let want = (WINDOW_LEN + 10 * k).min(400);
+            assert_eq!(h.samples().len(), want, "window {k}");
+            // Oldest first, contiguous, ending at the window's newest sample.
+            let last = win.seq as f32;
+            for (j, s) in h.samples().iter().enumerate() {
+                assert_eq!(s[0], last - (want - 1 - j) as f32);
+            }
+        }
+        // A dropped window (sequence gap) restarts from the window.
+        h.push(&w[w.len() - 1].clone());
+        assert_eq!(h.samples().len(), WINDOW_LEN);
+        // So does a new segment.
+        for win in &w[..20] {
+            h.push(win);
+        }
+        assert_eq!(h.samples().len(), 290);
+        h.push(&windows(1000, 100, 1, |_| 0.0)[0]);
+        assert_eq!(h.samples().len(), WINDOW_LEN);
+        h.clear();
+        h.push(&w[30]);
+        assert_eq!(h.samples().len(), WINDOW_LEN);
+    }
+
+    #[test]
+    fn a_longer_window_sees_samples_older_than_five_seconds() {
+        // Two streams that differ only more than 5 s before the last window.
+        let quiet = windows(0, 400, 0, |_| 0.0);
+        let early = windows(0, 400, 0, |i| if i < 150 { 2.0 } else { 0.0 });
+        let last = |window_s: f32, stream: &[Window]| {
+            let info = ModelInfo { gyro_scale: 10.0, window_s, ..ModelInfo::new(Arch::Paper) };
+            let mut e = MountnetEstimator::new(Model::new(info, 5).unwrap());
+            let mut ev = Evidence::default();
+            for w in stream {
+                ev = e.update(w, true);
+            }
+            assert_eq!(e.errors(), 0);
+            ev.vector
+        };
+        assert_eq!(last(5.0, &quiet), last(5.0, &early), "a 5 s window must not see older samples");
+        assert_ne!(last(20.0, &quiet), last(20.0, &early), "a 20 s window must see them");
+        // And it matches the network run directly on the last 20 s.
+        let info = ModelInfo { gyro_scale: 10.0, window_s: 20.0, ..ModelInfo::new(Arch::Paper) };
+        let mut direct = MountnetEstimator::new(Model::new(info, 5).unwrap());
+        let mut samples: Vec<[f32; CHANNELS]> = Vec::new();
+        for w in &early {
+            samples.extend_from_slice(if samples.is_empty() { &w.data[..] } else { w.fresh() });
+        }
+        let v = direct.infer_paper(&samples[samples.len() - 400..]).unwrap();
+        let ev = direct.evidence(v);
+        let got = last(20.0, &early);
+        assert!((got[0] - ev.vector[0]).abs() < 1e-6 && (got[1] - ev.vector[1]).abs() < 1e-6, "{got:?} vs {:?}", ev.vector);
     }
 }

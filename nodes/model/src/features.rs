@@ -19,7 +19,7 @@ pub const GYRO_FEATURE_SCALE: f32 = 10.0;
 
 /// Rotate a window's horizontal axes by `delta` radians about up (the
 /// convention's synthetic mounting: a mounting ψ becomes ψ + δ).
-pub fn rotate_window(w: &mut WindowData, delta: f32) {
+pub fn rotate_window(w: &mut [[f32; CHANNELS]], delta: f32) {
     let (s, c) = delta.sin_cos();
     for x in w.iter_mut() {
         let (ax, ay) = (x[0], x[1]);
@@ -31,14 +31,17 @@ pub fn rotate_window(w: &mut WindowData, delta: f32) {
     }
 }
 
-/// The paper's input, channel-major `[6][100]`, with the gyro channels
-/// multiplied by `gyro_scale` (1 is the paper's literal recipe).
-pub fn paper_input(w: &WindowData, gyro_scale: f32, out: &mut [f32]) {
-    debug_assert_eq!(out.len(), CHANNELS * WINDOW_LEN);
+/// The paper's input, channel-major `[6][n]` for `n` samples (100 for a
+/// 5 s window, more for the longer windows of [`crate::weights::ModelInfo::window_s`]),
+/// with the gyro channels multiplied by `gyro_scale` (1 is the paper's
+/// literal recipe). `out` holds at least `6·n` values.
+pub fn paper_input(w: &[[f32; CHANNELS]], gyro_scale: f32, out: &mut [f32]) {
+    let n = w.len();
+    debug_assert!(out.len() >= CHANNELS * n);
     for (t, x) in w.iter().enumerate() {
         for c in 0..CHANNELS {
             let k = if c >= 3 { gyro_scale } else { 1.0 };
-            out[c * WINDOW_LEN + t] = x[c] * k;
+            out[c * n + t] = x[c] * k;
         }
     }
 }

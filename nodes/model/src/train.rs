@@ -62,6 +62,10 @@ pub struct TrainConfig {
     pub gyro_scale: f32,
     /// Paper: loss.
     pub loss: Loss,
+    /// Paper: seconds of samples per window (5 = the paper's; longer as in
+    /// its Fig. 10). A window ends where a moving 5 s window ends, as in the
+    /// pipeline, so the start of each drive yields no longer window.
+    pub window_s: f32,
     /// Stop each epoch after this many steps (smoke runs); 0 = no limit.
     pub max_steps: usize,
     /// Augmentation of the training drives.
@@ -82,6 +86,7 @@ impl Default for TrainConfig {
             item_hop: 40,
             gyro_scale: 10.0,
             loss: Loss::Cos,
+            window_s: crate::weights::DEFAULT_WINDOW_S,
             max_steps: 0,
             augment: AugmentConfig::default(),
         }
@@ -170,20 +175,28 @@ impl Batch {
     }
 }
 
+/// Samples per network window: [`TrainConfig::window_s`] for the paper's
+/// model, the pipeline's 5 s window for the equivariant one.
+fn window_len(cfg: &TrainConfig) -> usize {
+    match cfg.arch {
+        Arch::Paper => (cfg.window_s * 20.0).round() as usize,
+        Arch::Equivariant => WINDOW_LEN,
+    }
+}
+
 /// [`mountnet_core::convention::wrap_pi`] for the f32 angles of training.
 fn wrap(a: f32) -> f32 {
     mountnet_core::convention::wrap_pi(a as f64) as f32
 }
 
-/// Item starts for an epoch: `(track, segment, start)`.
-fn item_starts(tracks: &[Track], arch: Arch, hop: usize, offset: usize) -> Vec<(usize, usize, usize)> {
+/// Item starts for an epoch: `(track, segment, start)`; `every_hop` keeps
+/// only starts on the `hop` grid (shifted by `offset`), and every start
+/// keeps `len` samples of history ([`Track::samples_ending`]).
+fn item_starts(tracks: &[Track], every_hop: bool, hop: usize, offset: usize, len: usize) -> Vec<(usize, usize, usize)> {
     let mut v = Vec::new();
     for (ti, t) in tracks.iter().enumerate() {
         for (seg, start) in t.starts() {
-            let keep = match arch {
-                Arch::Paper => true,
-                Arch::Equivariant => (start + offset) % hop == 0,
-            };
+            let keep = (!every_hop || (start + offset) % hop == 0) && start + WINDOW_LEN >= len;
             if keep {
                 v.push((ti, seg, start));
             }
@@ -197,7 +210,9 @@ fn fill_batch(b: &mut Batch, tracks: &[Track], items: &[(usize, usize, usize)], 
     let s_len = if cfg.arch == Arch::Equivariant { cfg.fused.max(1) } else { 1 };
     let mut inv = vec![0.0f32; INV_CHANNELS * WINDOW_LEN];
     let mut basis = vec![0.0f32; BASIS_ROWS * WINDOW_LEN];
-    let mut px = vec![0.0f32; CHANNELS * WINDOW_LEN];
+    let len = window_len(cfg);
+    let mut px = vec![0.0f32; CHANNELS * len];
+    let mut long: Vec<[f32; CHANNELS]> = Vec::with_capacity(len);
     for &(ti, seg, start) in items {
         let t = &tracks[ti];
         let delta: f32 = rng.gen_range(-std::f32::consts::PI..std::f32::consts::PI);
@@ -206,14 +221,17 @@ fn fill_batch(b: &mut Batch, tracks: &[Track], items: &[(usize, usize, usize)], 
         for j in 0..s_len {
             let st = start + j * STEP_LEN;
             let ok = t.usable(seg, st);
-            let mut w = if ok { t.window(seg, st) } else { [[0.0; CHANNELS]; WINDOW_LEN] };
-            rotate_window(&mut w, delta);
             match cfg.arch {
                 Arch::Paper => {
-                    paper_input(&w, cfg.gyro_scale, &mut px);
+                    long.clear();
+                    long.extend_from_slice(t.samples_ending(seg, st, len).expect("item starts keep the window's history"));
+                    rotate_window(&mut long, delta);
+                    paper_input(&long, cfg.gyro_scale, &mut px);
                     b.x.extend_from_slice(&px);
                 }
                 Arch::Equivariant => {
+                    let mut w = if ok { t.window(seg, st) } else { [[0.0; CHANNELS]; WINDOW_LEN] };
+                    rotate_window(&mut w, delta);
                     equivariant_input(&w, &mut inv, &mut basis);
                     b.x.extend_from_slice(&inv);
                     b.basis.extend_from_slice(&basis);
@@ -241,7 +259,7 @@ fn batch_loss(model: &Model, b: &Batch, cfg: &TrainConfig, train: bool) -> Resul
     };
     let (per_item, err) = match &model.net {
         Net::Paper(net) => {
-            let x = Tensor::from_slice(&b.x, (n, CHANNELS, WINDOW_LEN), &dev)?;
+            let x = Tensor::from_slice(&b.x, (n, CHANNELS, window_len(cfg)), &dev)?;
             let (s, v) = net.forward_t(&x, train)?;
             let s = s.squeeze(1)?;
             let l = match cfg.loss {
@@ -313,7 +331,7 @@ fn von_mises_nll(y: &Tensor, u: &Tensor) -> Result<Tensor, ModelError> {
 pub fn validate(model: &Model, val: &[Track], cfg: &TrainConfig) -> Result<(f64, f64), ModelError> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0f_7a11);
     let hop = if cfg.arch == Arch::Paper { 20 } else { cfg.item_hop };
-    let items: Vec<_> = item_starts(val, Arch::Equivariant, hop, 0);
+    let items: Vec<_> = item_starts(val, true, hop, 0, window_len(cfg));
     let (mut sl, mut se, mut n, mut nb) = (0.0, 0.0, 0usize, 0usize);
     let mut b = Batch::new();
     for chunk in items.chunks(cfg.batch.max(1) * if cfg.arch == Arch::Paper { 4 } else { 1 }) {
@@ -376,7 +394,8 @@ struct CheckpointState {
 pub fn train(cfg: &TrainConfig, train: &[Track], val: &[Track], ckpt_dir: &Path, resume: bool, init: Option<Model>, on: &mut dyn FnMut(Event)) -> Result<(Model, TrainReport), ModelError> {
     let io = |source, p: &Path| ModelError::Io { path: p.display().to_string(), source };
     std::fs::create_dir_all(ckpt_dir).map_err(|e| io(e, ckpt_dir))?;
-    let info = ModelInfo { arch: cfg.arch, gyro_scale: if cfg.arch == Arch::Paper { cfg.gyro_scale } else { 1.0 }, evidence_scale: 1.0, training: serde_json::Value::Null };
+    let info = ModelInfo { gyro_scale: if cfg.arch == Arch::Paper { cfg.gyro_scale } else { 1.0 }, window_s: cfg.window_s, ..ModelInfo::new(cfg.arch) };
+    info.check_window().map_err(|msg| ModelError::Invalid { path: "training config".into(), msg })?;
     let state_path = ckpt_dir.join("state.json");
     let (mut model, mut st) = if resume && state_path.exists() {
         let text = std::fs::read_to_string(&state_path).map_err(|e| io(e, &state_path))?;
@@ -385,11 +404,14 @@ pub fn train(cfg: &TrainConfig, train: &[Track], val: &[Track], ckpt_dir: &Path,
         if m.info.arch != cfg.arch {
             return Err(ModelError::Invalid { path: ckpt_dir.display().to_string(), msg: format!("checkpoint is arch {}, asked for {}", m.info.arch.name(), cfg.arch.name()) });
         }
+        if m.info.window_s != cfg.window_s {
+            return Err(ModelError::Invalid { path: ckpt_dir.display().to_string(), msg: format!("checkpoint has a {} s window, asked for {} s", m.info.window_s, cfg.window_s) });
+        }
         (m, st)
     } else {
         let m = match init {
-            Some(m) if m.info.arch == cfg.arch => m,
-            Some(m) => return Err(ModelError::Invalid { path: "init".into(), msg: format!("initial weights are arch {}, asked for {}", m.info.arch.name(), cfg.arch.name()) }),
+            Some(m) if m.info.arch == cfg.arch && m.info.window_s == cfg.window_s => m,
+            Some(m) => return Err(ModelError::Invalid { path: "init".into(), msg: format!("initial weights are arch {} with a {} s window, asked for {} with {} s", m.info.arch.name(), m.info.window_s, cfg.arch.name(), cfg.window_s) }),
             None => Model::new(info, cfg.seed)?,
         };
         (m, CheckpointState { epoch: 0, best_epoch: 0, best_val_loss: f64::INFINITY, best_val_mae_deg: f64::NAN, epochs: Vec::new(), since_best: 0 })
@@ -403,7 +425,7 @@ pub fn train(cfg: &TrainConfig, train: &[Track], val: &[Track], ckpt_dir: &Path,
         let t0 = Instant::now();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_mul(1_000_003).wrapping_add(epoch as u64));
         let offset = crate::dataset::HOP * rng.gen_range(0..(cfg.item_hop / crate::dataset::HOP).max(1));
-        let mut items = item_starts(train, cfg.arch, cfg.item_hop.max(1), offset);
+        let mut items = item_starts(train, cfg.arch == Arch::Equivariant, cfg.item_hop.max(1), offset, window_len(cfg));
         items.shuffle(&mut rng);
         let bs = cfg.batch.max(1);
         let mut steps = items.len().div_ceil(bs);

@@ -13,6 +13,7 @@ use rand_distr::{Distribution, Normal, Uniform};
 use serde::{Deserialize, Serialize};
 
 use crate::arch::{Arch, EquiNet, PaperNet};
+use mountnet_core::window::{STEP_LEN, WINDOW_LEN};
 
 /// The `format` value of every weights file.
 pub const FORMAT: &str = "mountnet-weights";
@@ -54,9 +55,51 @@ pub struct ModelInfo {
     /// Equivariant model: evidence length per window that counts as 1
     /// (the smoother's confidence is 0.5 at an evidence sum of 1).
     pub evidence_scale: f32,
+    /// Paper model: seconds of levelled samples the network sees per call
+    /// (5, the paper's window, or longer as in its Fig. 10; a multiple of
+    /// the 0.5 s step). The estimator keeps the history a longer window
+    /// needs. Files written before this field read as 5.
+    #[serde(default = "default_window_s")]
+    pub window_s: f32,
     /// Free-form training summary (command, seed, data, metrics).
     #[serde(default)]
     pub training: serde_json::Value,
+}
+
+/// The paper's window, seconds (the pipeline's 5 s windows).
+pub const DEFAULT_WINDOW_S: f32 = 5.0;
+/// The longest network window a weights file may ask for, seconds.
+pub const MAX_WINDOW_S: f32 = 60.0;
+
+fn default_window_s() -> f32 {
+    DEFAULT_WINDOW_S
+}
+
+impl ModelInfo {
+    /// Metadata for a fresh model of `arch` (gyro scale 1, 5 s window).
+    pub fn new(arch: Arch) -> ModelInfo {
+        ModelInfo { arch, gyro_scale: 1.0, evidence_scale: 1.0, window_s: DEFAULT_WINDOW_S, training: serde_json::Value::Null }
+    }
+
+    /// Samples at 20 Hz the network sees per call ([`ModelInfo::window_s`]).
+    pub fn window_len(&self) -> usize {
+        (self.window_s * 20.0).round() as usize
+    }
+
+    /// Check the window: at least the pipeline's 5 s, at most
+    /// [`MAX_WINDOW_S`], a whole number of 0.5 s steps, and 5 s for the
+    /// equivariant model (whose evidence fuses across windows instead).
+    pub fn check_window(&self) -> Result<(), String> {
+        let w = self.window_s;
+        let steps = w / (STEP_LEN as f32 / 20.0);
+        if !w.is_finite() || !(DEFAULT_WINDOW_S..=MAX_WINDOW_S).contains(&w) || (steps - steps.round()).abs() > 1e-4 {
+            return Err(format!("window_s is {w}, expected a multiple of 0.5 s from {DEFAULT_WINDOW_S} to {MAX_WINDOW_S} s"));
+        }
+        if self.arch == Arch::Equivariant && self.window_len() != WINDOW_LEN {
+            return Err(format!("window_s is {w}, but the equivariant model runs on {DEFAULT_WINDOW_S} s windows only"));
+        }
+        Ok(())
+    }
 }
 
 /// Initial weight of the classical term in the equivariant head.
@@ -230,6 +273,7 @@ impl Model {
         }
         let info: ModelInfo = serde_json::from_str(meta.get("model").map(String::as_str).unwrap_or(""))
             .map_err(|e| invalid(origin, format!("bad model metadata: {e}")))?;
+        info.check_window().map_err(|e| invalid(origin, e))?;
         let model = Model::new(info, 0)?;
         let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| invalid(origin, e.to_string()))?;
         {
@@ -272,7 +316,7 @@ mod tests {
     use super::*;
 
     fn info(arch: Arch) -> ModelInfo {
-        ModelInfo { arch, gyro_scale: 1.0, evidence_scale: 1.0, training: serde_json::Value::Null }
+        ModelInfo::new(arch)
     }
 
     #[test]
@@ -317,6 +361,20 @@ mod tests {
         wrong.save(&dir.join("wrong.safetensors")).unwrap();
         let e = Model::load(&dir.join("wrong.safetensors")).err().unwrap().to_string();
         assert!(e.contains("missing") || e.contains("shape") || e.contains("unexpected"), "{e}");
+        // A longer window round-trips; a window that is no whole number of
+        // steps, too long, or long on the equivariant model is refused.
+        let mut long = Model::new(info(Arch::Paper), 3).unwrap();
+        long.info.window_s = 20.0;
+        long.save(&dir.join("long.safetensors")).unwrap();
+        let back = Model::load(&dir.join("long.safetensors")).unwrap();
+        assert_eq!((back.info.window_s, back.info.window_len()), (20.0, 400));
+        for (arch, w) in [(Arch::Paper, 7.3), (Arch::Paper, 120.0), (Arch::Paper, 2.5), (Arch::Equivariant, 10.0)] {
+            let mut bad = Model::new(info(arch), 3).unwrap();
+            bad.info.window_s = w;
+            bad.save(&dir.join("w.safetensors")).unwrap();
+            let e = Model::load(&dir.join("w.safetensors")).err().unwrap().to_string();
+            assert!(e.contains("w.safetensors") && e.contains(&format!("window_s is {w}")), "{e}");
+        }
         std::fs::remove_dir_all(&dir).ok();
     }
 }
