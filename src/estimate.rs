@@ -86,7 +86,7 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
         anyhow::ensure!(rotate_samples(&mut drive.samples, d), "{}: no finite sample to rotate", a.file.display());
     }
     let (cfg, model) = a.model.resolve().map_err(anyhow::Error::msg)?;
-    let factory = |c: &PipelineConfig| mountnet_model::make_estimator_from(c, model.as_ref(), a.model.classical_weight, a.model.handover());
+    let factory = |c: &PipelineConfig| mountnet_model::make_estimator_from(c, model.as_ref());
     let mut pipeline = Pipeline::with_factory(&cfg, &factory).map_err(anyhow::Error::msg)?;
     let est = pipeline.run(&drive.samples);
     let t0 = drive.samples.first().map(|s| s.t_ns).unwrap_or(0);

@@ -107,7 +107,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     anyhow::ensure!(!files.is_empty(), "{}: no .csv or .mcap drive found", a.data.display());
     // Load the model once; every run gets its own estimator around a copy of it.
     let (cfg, model) = a.model.resolve().map_err(anyhow::Error::msg)?;
-    let factory = |c: &PipelineConfig| mountnet_model::make_estimator_from(c, model.as_ref(), a.model.classical_weight, a.model.handover());
+    let factory = |c: &PipelineConfig| mountnet_model::make_estimator_from(c, model.as_ref());
     let split = match &a.split {
         Some(p) => Some(mountnet_model::dataset::Split::load(p).map_err(anyhow::Error::msg)?),
         None => None,

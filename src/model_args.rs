@@ -33,15 +33,15 @@ pub struct ModelArgs {
     /// Fusion smoother: steps the short sum must disagree before a re-mount is declared.
     #[arg(long, value_name = "N")]
     pub change_steps: Option<u32>,
-    /// Default model: weight of the classical estimator's evidence next to the network's (0 = network alone).
-    #[arg(long, value_name = "W", default_value_t = mountnet_model::estimator::DEFAULT_CLASSICAL_WEIGHT)]
-    pub classical_weight: f64,
-    /// Default model: hand over to the classical estimator once it has an estimate (the network's evidence only before)
-    #[arg(long, value_name = "BOOL", default_value_t = mountnet_model::estimator::DEFAULT_CLASSICAL_HANDOVER, action = clap::ArgAction::Set)]
-    pub classical_handover: bool,
-    /// Default model: the least classical confidence for the handover (0–1); before it a weak classical estimate is blended into the network's evidence.
-    #[arg(long, value_name = "C", default_value_t = mountnet_model::estimator::DEFAULT_HANDOVER_MIN_CONFIDENCE)]
-    pub handover_min_confidence: f64,
+    /// Default model: weight of the classical estimator's evidence next to the network's (0 = network alone; default 2; `mountnet.classical_weight`).
+    #[arg(long, value_name = "W")]
+    pub classical_weight: Option<f64>,
+    /// Default model: hand over to the classical estimator once it has an estimate (the network's evidence only before; default true; `mountnet.classical_handover`).
+    #[arg(long, value_name = "BOOL", action = clap::ArgAction::Set)]
+    pub classical_handover: Option<bool>,
+    /// Default model: the least classical confidence for the handover (0–1; default 0.5; `mountnet.handover_min_confidence`); before it a weak classical estimate is blended into the network's evidence.
+    #[arg(long, value_name = "C")]
+    pub handover_min_confidence: Option<f64>,
     /// Fusion smoother: evidence for the forward sign needed before the first estimate.
     #[arg(long, value_name = "E")]
     pub min_sign_evidence: Option<f64>,
@@ -84,7 +84,7 @@ pub fn apply_param(cfg: &PipelineConfig, kv: &str) -> Result<PipelineConfig, Str
     }
     *slot = value;
     let cfg = root.try_into::<PipelineConfig>().map_err(|e| format!("--param {kv}: {}", e.message()))?;
-    cfg.classical.check().map_err(|e| format!("--param {kv}: {e}"))?;
+    cfg.check().map_err(|e| format!("--param {kv}: {e}"))?;
     Ok(cfg)
 }
 
@@ -107,9 +107,16 @@ impl ModelArgs {
         cl.vertical_highpass_s = self.vertical_highpass_s.unwrap_or(cl.vertical_highpass_s);
         cl.vertical_lowpass_s = self.vertical_lowpass_s.unwrap_or(cl.vertical_lowpass_s);
         cl.vertical_min_vote = self.vertical_min_vote.unwrap_or(cl.vertical_min_vote);
+        let mn = &mut cfg.mountnet;
+        mn.classical_weight = self.classical_weight.unwrap_or(mn.classical_weight);
+        mn.classical_handover = self.classical_handover.unwrap_or(mn.classical_handover);
+        mn.handover_min_confidence = self.handover_min_confidence.unwrap_or(mn.handover_min_confidence);
         cfg.classical.check()?;
-        if !(0.0..=1.0).contains(&self.handover_min_confidence) {
-            return Err(format!("--handover-min-confidence {}: must be a number from 0 to 1", self.handover_min_confidence));
+        if let Some(c) = self.handover_min_confidence.filter(|c| !(0.0..=1.0).contains(c)) {
+            return Err(format!("--handover-min-confidence {c}: must be a number from 0 to 1"));
+        }
+        if let Some(w) = self.classical_weight.filter(|w| !(w.is_finite() && *w >= 0.0)) {
+            return Err(format!("--classical-weight {w}: must be a number, 0 or more"));
         }
         let mut cfg = self.params.iter().try_fold(cfg, |c, kv| apply_param(&c, kv))?;
         let model = mountnet_model::load_model_for(&cfg, self.weights.as_deref())?;
@@ -121,11 +128,6 @@ impl ModelArgs {
             };
         }
         Ok((cfg, model))
-    }
-
-    /// The default model's handover: none, or its least classical confidence.
-    pub fn handover(&self) -> Option<f64> {
-        self.classical_handover.then_some(self.handover_min_confidence)
     }
 
     /// A short name for reports: `classical`, `mountnet/default`, `mountnet/paper` or the weights file.

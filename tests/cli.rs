@@ -225,6 +225,8 @@ fn bad_inputs_give_one_line_errors() {
     assert_clean_error(&mountnet(&["estimate", f.to_str().unwrap(), "--weights", garbage.to_str().unwrap()]), &["garbage.mcap", "not a safetensors"]);
     assert_clean_error(&mountnet(&["eval", "--data", missing.to_str().unwrap()]), &["nope.csv"]);
     assert_clean_error(&mountnet(&["estimate", f.to_str().unwrap(), "--estimator", "mountnet", "--handover-min-confidence", "1.5"]), &["--handover-min-confidence 1.5", "from 0 to 1"]);
+    assert_clean_error(&mountnet(&["estimate", f.to_str().unwrap(), "--estimator", "mountnet", "--classical-weight", "-1"]), &["--classical-weight -1", "0 or more"]);
+    assert_clean_error(&mountnet(&["estimate", f.to_str().unwrap(), "--estimator", "mountnet", "--param", "mountnet.handover_min_confidence=3"]), &["--param mountnet.handover_min_confidence=3", "from 0 to 1"]);
     std::fs::remove_dir_all(&d).ok();
 }
 

@@ -72,12 +72,9 @@ fn bad_weights_files_fail_with_one_clear_line() {
     std::fs::remove_dir_all(&d).ok();
 }
 
-/// `mountnet train` for a few steps on the bundled drives writes weights,
-/// a JSON report and a PNG, resumes from its checkpoint, and `estimate
-/// --weights` runs what it wrote.
-#[test]
-fn training_smoke_run_writes_weights_report_and_resumes() {
-    let d = tmpdir("train");
+/// The bundled drives copied into `d/data` (0047 to train on, 0029 to
+/// validate on) and their split file: the data folder and the split.
+fn training_data(d: &std::path::Path) -> (PathBuf, PathBuf) {
     let data = d.join("data");
     std::fs::create_dir_all(&data).unwrap();
     for f in ["kitti_2011_10_03_drive_0047.mcap", "kitti_2011_09_26_drive_0029.mcap"] {
@@ -85,6 +82,16 @@ fn training_smoke_run_writes_weights_report_and_resumes() {
     }
     let split = d.join("split.json");
     std::fs::write(&split, r#"{"train":["kitti_2011_10_03_drive_0047"],"val":["kitti_2011_09_26_drive_0029"],"test":[]}"#).unwrap();
+    (data, split)
+}
+
+/// `mountnet train` for a few steps on the bundled drives writes weights,
+/// a JSON report and a PNG, resumes from its checkpoint, and `estimate
+/// --weights` runs what it wrote.
+#[test]
+fn training_smoke_run_writes_weights_report_and_resumes() {
+    let d = tmpdir("train");
+    let (data, split) = training_data(&d);
     let out_w: PathBuf = d.join("m.safetensors");
     let args = |epochs: &str, resume: bool| {
         let mut v = vec!["train".to_string(), "--data".into(), data.display().to_string(), "--out".into(), out_w.display().to_string(), "--split".into(), split.display().to_string(), "--epochs".into(), epochs.into(), "--max-steps".into(), "2".into(), "--augment-copies".into(), "0".into(), "--batch".into(), "4".into()];
@@ -123,13 +130,7 @@ fn training_smoke_run_writes_weights_report_and_resumes() {
 #[test]
 fn training_a_longer_paper_window_records_it_and_bad_windows_fail_clearly() {
     let d = tmpdir("train-long");
-    let data = d.join("data");
-    std::fs::create_dir_all(&data).unwrap();
-    for f in ["kitti_2011_10_03_drive_0047.mcap", "kitti_2011_09_26_drive_0029.mcap"] {
-        std::fs::copy(root().join("recordings").join(f), data.join(f)).unwrap();
-    }
-    let split = d.join("split.json");
-    std::fs::write(&split, r#"{"train":["kitti_2011_10_03_drive_0047"],"val":["kitti_2011_09_26_drive_0029"],"test":[]}"#).unwrap();
+    let (data, split) = training_data(&d);
     let out_w = d.join("long.safetensors").display().to_string();
     let (data_s, split_s) = (data.display().to_string(), split.display().to_string());
     let args = |model: &'static str, window: &'static str| vec!["train", "--data", &data_s, "--out", &out_w, "--split", &split_s, "--model", model, "--window-s", window, "--epochs", "1", "--max-steps", "2", "--augment-copies", "0", "--batch", "4"];

@@ -82,6 +82,19 @@ fn process_pipeline_equals_in_process_estimate_with_classical_params() {
     assert!(live != estimate(drive), "{drive}: the [params.classical] keys changed nothing");
 }
 
+/// `[params.mountnet]` reaches the infer node: without the handover to the
+/// classical estimator, the processes equal `mountnet estimate
+/// --classical-handover false`, and differ from the default model's run.
+#[test]
+fn process_pipeline_equals_in_process_estimate_with_mountnet_params() {
+    let _lock = pipeline_lock();
+    let drive = DRIVES[0];
+    let (live, log) = run_to_end_with(drive, 0.0, "\n[params]\nestimator = \"mountnet\"\n[params.mountnet]\nclassical_handover = false\n");
+    let offline = estimate_with(drive, &["--estimator", "mountnet", "--classical-handover", "false"]);
+    assert!(live == offline, "{drive}: the process pipeline with [params.mountnet] differs from `mountnet estimate` with the same flag\n{log}");
+    assert!(live != estimate_with(drive, &["--estimator", "mountnet"]), "{drive}: the [params.mountnet] key changed nothing");
+}
+
 /// Golden files: `recordings/<drive>.golden.jsonl`, made by `scripts/regen-golden.sh`.
 /// Tolerance: states equal and angles within 0.002° (the files print 1/1000 of a
 /// degree, and libm's trigonometry may differ in the last bits between platforms).
@@ -259,6 +272,11 @@ fn config_errors_name_the_file_and_key() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(err.contains("bad.toml") && err.contains("params.classical.lowpass_s = 9") && err.contains("from 0 (off) to 5 s"), "{err}");
+    std::fs::write(&p, "[source]\nkind = \"replay\"\nfile = \"x.mcap\"\n[params.mountnet]\nhandover_min_confidence = 2.0\n").unwrap();
+    let out = Command::new(mountnet_bin()).args(["run", "--config"]).arg(&p).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("bad.toml") && err.contains("params.mountnet.handover_min_confidence = 2") && err.contains("from 0 to 1"), "{err}");
     std::fs::write(&p, "[source]\nkind = \"tape\"\n").unwrap();
     let out = Command::new(mountnet_bin()).args(["run", "--config"]).arg(&p).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);

@@ -91,9 +91,60 @@ pub struct PipelineConfig {
     pub classical: ClassicalConfig,
     /// Smoother parameters.
     pub smoother: SmootherConfig,
+    /// How the default MountNet model uses the classical estimator inside it.
+    pub mountnet: MountnetConfig,
+}
+
+/// How the default MountNet model uses the classical estimator that runs
+/// inside it (the `[params.mountnet]` table of a pipeline file; the
+/// `--classical-weight`, `--classical-handover` and
+/// `--handover-min-confidence` options of the tools). Chosen on the
+/// training and validation drives; see the README, "Results on held-out drives".
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MountnetConfig {
+    /// Weight of the classical estimate's evidence next to the network's
+    /// (0 = the network alone, and no classical estimator runs).
+    pub classical_weight: f64,
+    /// Hand over to the classical estimator once it has a confident
+    /// estimate: from then on only the classical estimate speaks.
+    pub classical_handover: bool,
+    /// The least classical confidence for the handover, 0 to 1; before it a
+    /// weak classical estimate is blended into the network's evidence.
+    pub handover_min_confidence: f64,
+}
+
+impl Default for MountnetConfig {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+impl MountnetConfig {
+    /// The defaults: classical weight 2, the handover on, at a classical
+    /// confidence of 0.5.
+    pub const DEFAULT: MountnetConfig = MountnetConfig { classical_weight: 2.0, classical_handover: true, handover_min_confidence: 0.5 };
+
+    /// Check the ranges; the error names the parameter.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.classical_weight.is_finite() && self.classical_weight >= 0.0) {
+            return Err(format!("mountnet.classical_weight = {}: must be a number, 0 or more", self.classical_weight));
+        }
+        if !(0.0..=1.0).contains(&self.handover_min_confidence) {
+            return Err(format!("mountnet.handover_min_confidence = {}: must be a number from 0 to 1", self.handover_min_confidence));
+        }
+        Ok(())
+    }
 }
 
 impl PipelineConfig {
+    /// Check every stage's parameter ranges; the error names the parameter
+    /// (`classical.…` or `mountnet.…`).
+    pub fn check(&self) -> Result<(), String> {
+        self.classical.check()?;
+        self.mountnet.check()
+    }
+
     /// The smoother parameters with `mode = auto` resolved (the paper's
     /// average for `classical` and `--model paper`, evidence fusion for the
     /// default MountNet model) and `n = 0` (auto) resolved: the average

@@ -21,12 +21,11 @@ use candle_core::{Device, Tensor};
 use criterion::{criterion_group, Criterion, Throughput};
 use mountnet_core::pipeline::ModelKind;
 use mountnet_core::window::{CHANNELS, WINDOW_LEN};
+use mountnet_model::arch::Arch;
 use mountnet_model::estimator::MountnetEstimator;
 use mountnet_model::fast::FastEquiNet;
 use mountnet_model::features::{equivariant_input, paper_input, smooth_window, BASIS_ROWS, INV_CHANNELS};
-use mountnet_model::arch::Arch;
 use mountnet_model::weights::{Model, ModelInfo, Net};
-
 
 fn bench(c: &mut Criterion) {
     for (name, kind) in [("default", ModelKind::Default), ("paper", ModelKind::Paper)] {

@@ -5,23 +5,27 @@
 
 use candle_core::{Device, Tensor};
 use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator, Evidence};
+use mountnet_core::pipeline::MountnetConfig;
 use mountnet_core::window::{Window, CHANNELS, WINDOW_LEN};
 
 use crate::fast::FastEquiNet;
 use crate::features::{equivariant_input, paper_input, BASIS_ROWS, INV_CHANNELS};
 use crate::weights::{Model, ModelError, Net};
 
-/// Default weight of the classical estimator's evidence next to the network's.
-pub const DEFAULT_CLASSICAL_WEIGHT: f64 = 2.0;
+/// Default weight of the classical estimator's evidence next to the network's
+/// ([`MountnetConfig::classical_weight`]).
+pub const DEFAULT_CLASSICAL_WEIGHT: f64 = MOUNTNET_DEFAULTS.classical_weight;
 
 /// Whether the default model hands over to the classical estimator once that
 /// has a confident estimate (see [`MountnetEstimator::with_handover`]).
-pub const DEFAULT_CLASSICAL_HANDOVER: bool = true;
+pub const DEFAULT_CLASSICAL_HANDOVER: bool = MOUNTNET_DEFAULTS.classical_handover;
 
 /// The least classical confidence at which the default model hands over
 /// (see [`MountnetEstimator::with_handover_min_confidence`]; chosen on the
 /// training and validation drives, see the README).
-pub const DEFAULT_HANDOVER_MIN_CONFIDENCE: f64 = 0.5;
+pub const DEFAULT_HANDOVER_MIN_CONFIDENCE: f64 = MOUNTNET_DEFAULTS.handover_min_confidence;
+
+const MOUNTNET_DEFAULTS: MountnetConfig = MountnetConfig::DEFAULT;
 
 /// A trained network as an estimator.
 ///
@@ -102,7 +106,13 @@ impl SampleHistory {
 impl MountnetEstimator {
     /// Wrap a loaded model (with the classical estimator alongside for the default model).
     pub fn new(model: Model) -> Self {
-        Self::with_classical(model, ClassicalConfig::default(), DEFAULT_CLASSICAL_WEIGHT).with_handover(DEFAULT_CLASSICAL_HANDOVER)
+        Self::from_config(model, ClassicalConfig::default(), MountnetConfig::default())
+    }
+
+    /// Wrap a loaded model with the classical estimator inside configured
+    /// by `classical` and used as `mountnet` says (weight and handover).
+    pub fn from_config(model: Model, classical: ClassicalConfig, mountnet: MountnetConfig) -> Self {
+        Self::with_classical(model, classical, mountnet.classical_weight).with_handover(mountnet.classical_handover).with_handover_min_confidence(mountnet.handover_min_confidence)
     }
 
     /// Wrap a loaded model; `weight` scales the classical estimator's

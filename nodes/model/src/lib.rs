@@ -58,8 +58,7 @@ pub fn load_model(cfg: &PipelineConfig, weights: Option<&Path>) -> Result<Model,
 /// `mountnet` with the shipped weights); an
 /// [`mountnet_core::pipeline::EstimatorFactory`].
 pub fn make_estimator(cfg: &PipelineConfig) -> Result<Box<dyn Estimator>, String> {
-    let handover = estimator::DEFAULT_CLASSICAL_HANDOVER.then_some(estimator::DEFAULT_HANDOVER_MIN_CONFIDENCE);
-    make_estimator_from(cfg, load_model_for(cfg, None)?.as_ref(), estimator::DEFAULT_CLASSICAL_WEIGHT, handover)
+    make_estimator_from(cfg, load_model_for(cfg, None)?.as_ref())
 }
 
 /// The model a config runs, loaded once: `None` for `classical`, else the
@@ -72,18 +71,13 @@ pub fn load_model_for(cfg: &PipelineConfig, weights: Option<&Path>) -> Result<Op
 }
 
 /// The configured estimator around a model loaded once (`None` for
-/// `classical`; see [`load_model_for`]), with `classical_weight` for the
-/// classical evidence next to the default model's (0 = the network alone)
-/// and `handover`: none, or the handover at a least classical confidence
-/// ([`MountnetEstimator::with_handover`],
-/// [`MountnetEstimator::with_handover_min_confidence`]).
+/// `classical`; see [`load_model_for`]), with the classical estimator inside
+/// the default model as `cfg.mountnet` says ([`MountnetEstimator::from_config`]).
 /// For callers that build many estimators (one per eval run).
-pub fn make_estimator_from(cfg: &PipelineConfig, model: Option<&Model>, classical_weight: f64, handover: Option<f64>) -> Result<Box<dyn Estimator>, String> {
+pub fn make_estimator_from(cfg: &PipelineConfig, model: Option<&Model>) -> Result<Box<dyn Estimator>, String> {
     match (cfg.estimator, model) {
         (EstimatorKind::Classical, _) => mountnet_core::pipeline::make_estimator(cfg),
-        (EstimatorKind::Mountnet, Some(m)) => {
-            Ok(Box::new(MountnetEstimator::with_classical(m.clone(), cfg.classical, classical_weight).with_handover(handover.is_some()).with_handover_min_confidence(handover.unwrap_or(estimator::DEFAULT_HANDOVER_MIN_CONFIDENCE))))
-        }
+        (EstimatorKind::Mountnet, Some(m)) => Ok(Box::new(MountnetEstimator::from_config(m.clone(), cfg.classical, cfg.mountnet))),
         (EstimatorKind::Mountnet, None) => Err("the mountnet estimator needs a model".into()),
     }
 }

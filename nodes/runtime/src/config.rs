@@ -169,7 +169,7 @@ impl PipelineFile {
                 None => anyhow!("{}: {msg}", path.display()),
             }
         })?;
-        f.params.classical.check().map_err(|e| anyhow!("{}: params.{e}", path.display()))?;
+        f.params.check().map_err(|e| anyhow!("{}: params.{e}", path.display()))?;
         let base = path.canonicalize().ok().and_then(|p| p.parent().and_then(|d| d.parent()).map(Path::to_path_buf)).unwrap_or_default();
         if let SourceConfig::Replay { file, .. } = &mut f.source {
             if file.is_relative() {
