@@ -34,13 +34,13 @@ pub struct ModelArgs {
     #[arg(long, value_name = "N")]
     pub change_steps: Option<u32>,
     /// Default model: weight of the classical estimator's evidence next to the network's (0 = network alone; default 2; `mountnet.classical_weight`).
-    #[arg(long, value_name = "W")]
+    #[arg(long, value_name = "W", allow_negative_numbers = true)]
     pub classical_weight: Option<f64>,
     /// Default model: hand over to the classical estimator once it has an estimate (the network's evidence only before; default true; `mountnet.classical_handover`).
     #[arg(long, value_name = "BOOL", action = clap::ArgAction::Set)]
     pub classical_handover: Option<bool>,
     /// Default model: the least classical confidence for the handover (0–1; default 0.5; `mountnet.handover_min_confidence`); before it a weak classical estimate is blended into the network's evidence.
-    #[arg(long, value_name = "C")]
+    #[arg(long, value_name = "C", allow_negative_numbers = true)]
     pub handover_min_confidence: Option<f64>,
     /// Fusion smoother: evidence for the forward sign needed before the first estimate.
     #[arg(long, value_name = "E")]
