@@ -122,10 +122,7 @@ impl ModelArgs {
         let model = mountnet_model::load_model_for(&cfg, self.weights.as_deref())?;
         if let (Some(m), Some(_), SmootherMode::Auto) = (&model, &self.weights, cfg.smoother.mode) {
             // A weights file says its own architecture: resolve `auto` from it.
-            cfg.model = match m.info.arch {
-                mountnet_model::arch::Arch::Paper => ModelKind::Paper,
-                mountnet_model::arch::Arch::Equivariant => ModelKind::Default,
-            };
+            cfg.model = mountnet_model::kind_of(m.info.arch);
         }
         Ok((cfg, model))
     }

@@ -119,6 +119,9 @@ fn print_estimate(e: &YawEstimate, json: bool, t0: u64, missing: u64, out: &mut 
 /// Run the command.
 pub fn run(a: RunArgs) -> Result<()> {
     let mut file = PipelineFile::load(&a.config)?;
+    // A `[model]` weights file that is missing, corrupt or of the wrong
+    // architecture stops the launch here, with one line, not in the infer node.
+    mountnet_model::load_model_checked(&file.params, file.model.weights.as_deref()).map_err(|e| anyhow!("{}: model.weights: {e}", a.config.display()))?;
     if let Some(s) = a.speed {
         match &mut file.source {
             mountnet_runtime::config::SourceConfig::Replay { speed, .. } => *speed = s,

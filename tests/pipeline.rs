@@ -95,6 +95,20 @@ fn process_pipeline_equals_in_process_estimate_with_mountnet_params() {
     assert!(live != estimate_with(drive, &["--estimator", "mountnet"]), "{drive}: the [params.mountnet] key changed nothing");
 }
 
+/// A `[model] weights` file reaches the infer node: the processes running
+/// the 20 s paper model from `models/` equal `mountnet estimate --weights`
+/// with it, and differ from the built-in 5 s paper model.
+#[test]
+fn process_pipeline_runs_the_weights_file_of_the_pipeline_file() {
+    let _lock = pipeline_lock();
+    let drive = DRIVES[0];
+    let w = root().join("models/mountnet-paper-20s.safetensors");
+    let (live, log) = run_to_end_with(drive, 0.0, &format!("\n[params]\nestimator = \"mountnet\"\nmodel = \"paper\"\n[model]\nweights = \"{}\"\n", w.display()));
+    let offline = estimate_with(drive, &["--weights", w.to_str().unwrap()]);
+    assert!(live == offline, "{drive}: the process pipeline with [model] weights differs from `mountnet estimate --weights`\n{log}");
+    assert!(live != estimate_with(drive, &["--estimator", "mountnet", "--model", "paper"]), "{drive}: the [model] weights changed nothing");
+}
+
 /// Golden files: `recordings/<drive>.golden.jsonl`, made by `scripts/regen-golden.sh`.
 /// Tolerance: states equal and angles within 0.002° (the files print 1/1000 of a
 /// degree, and libm's trigonometry may differ in the last bits between platforms).
@@ -277,6 +291,21 @@ fn config_errors_name_the_file_and_key() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(err.contains("bad.toml") && err.contains("params.mountnet.handover_min_confidence = 2") && err.contains("from 0 to 1"), "{err}");
+    // A weights file: only for mountnet, of the architecture `params.model` names, and there.
+    let w = root().join("models/mountnet-paper-20s.safetensors");
+    for (params, weights, says) in [
+        ("", w.display().to_string(), vec!["model.weights is set", "estimator = \"mountnet\""]),
+        ("estimator = \"mountnet\"\n", w.display().to_string(), vec!["mountnet-paper-20s.safetensors", "holds a paper model", "params.model is \"default\""]),
+        ("estimator = \"mountnet\"\n", "nope.safetensors".to_string(), vec!["model.weights", "nope.safetensors"]),
+    ] {
+        std::fs::write(&p, format!("[source]\nkind = \"replay\"\nfile = \"x.mcap\"\n[params]\n{params}[model]\nweights = \"{weights}\"\n")).unwrap();
+        let out = Command::new(mountnet_bin()).args(["run", "--config"]).arg(&p).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.lines().count() == 1 && err.contains("bad.toml"), "{err}");
+        for s in says {
+            assert!(err.contains(s), "{s}: {err}");
+        }
+    }
     std::fs::write(&p, "[source]\nkind = \"tape\"\n").unwrap();
     let out = Command::new(mountnet_bin()).args(["run", "--config"]).arg(&p).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);

@@ -3,7 +3,7 @@
 use anyhow::anyhow;
 use clap::Parser;
 use mountnet_core::pipeline::InferStage;
-use mountnet_model::make_estimator;
+use mountnet_model::{load_model_checked, make_estimator_from};
 use mountnet_runtime::bus::{IMU_LEVEL, YAW_RAW};
 use mountnet_runtime::config::PipelineFile;
 
@@ -19,7 +19,9 @@ struct Args {
 fn main() {
     mountnet_runtime::node::node_main("infer", || {
         let cfg = PipelineFile::load(&Args::parse().config)?;
-        let est = make_estimator(&cfg.params).map_err(|e| anyhow!(e))?;
+        // The `[model]` weights file, or the weights built in for `params.model`.
+        let model = load_model_checked(&cfg.params, cfg.model.weights.as_deref()).map_err(|e| anyhow!(e))?;
+        let est = make_estimator_from(&cfg.params, model.as_ref()).map_err(|e| anyhow!(e))?;
         mountnet_runtime::node::run_stage("infer", IMU_LEVEL, YAW_RAW, InferStage::new(est, cfg.params.motion))
     })
 }

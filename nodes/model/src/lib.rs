@@ -70,6 +70,29 @@ pub fn load_model_for(cfg: &PipelineConfig, weights: Option<&Path>) -> Result<Op
     }
 }
 
+/// The [`ModelKind`] whose network a weights file of `arch` holds.
+pub fn kind_of(arch: arch::Arch) -> ModelKind {
+    match arch {
+        arch::Arch::Paper => ModelKind::Paper,
+        arch::Arch::Equivariant => ModelKind::Default,
+    }
+}
+
+/// [`load_model_for`], and a weights file's architecture must be the one
+/// `cfg.model` names (a pipeline file's `[model] weights`: its smoother
+/// follows `params.model`, so the two must agree). The error names the file.
+pub fn load_model_checked(cfg: &PipelineConfig, weights: Option<&Path>) -> Result<Option<Model>, String> {
+    let model = load_model_for(cfg, weights)?;
+    if let (Some(m), Some(p)) = (&model, weights) {
+        let kind = kind_of(m.info.arch);
+        if kind != cfg.model {
+            let name = |k: ModelKind| if k == ModelKind::Paper { "paper" } else { "default" };
+            return Err(format!("{}: holds a {} model, but params.model is \"{}\": set model = \"{}\" in [params]", p.display(), m.info.arch.name(), name(cfg.model), name(kind)));
+        }
+    }
+    Ok(model)
+}
+
 /// The configured estimator around a model loaded once (`None` for
 /// `classical`; see [`load_model_for`]), with the classical estimator inside
 /// the default model as `cfg.mountnet` says ([`MountnetEstimator::from_config`]).

@@ -47,11 +47,12 @@ struct Args {
 
 /// The estimator's identity for the `build` metadata: (model, hash of its weights).
 /// The classical estimator has no weights; MountNet gives its architecture and the
-/// FNV-1a hash of the embedded weights it runs (the same hash the bridge's status shows).
-pub fn model_identity(params: &PipelineConfig) -> (String, String) {
+/// FNV-1a hash of the weights it runs, the embedded ones or the `[model]` weights
+/// file (the same hash the bridge's status shows).
+pub fn model_identity(params: &PipelineConfig, weights: Option<&Path>) -> (String, String) {
     match params.estimator {
         EstimatorKind::Classical => ("classical".to_string(), "none (classical estimator has no weights)".to_string()),
-        EstimatorKind::Mountnet => match mountnet_model::shipped_model(params.model) {
+        EstimatorKind::Mountnet => match mountnet_model::load_model(params, weights) {
             Ok(m) => (format!("mountnet/{}", m.info.arch.name()), m.hash()),
             Err(e) => ("mountnet".to_string(), format!("unloadable: {e}")),
         },
@@ -88,7 +89,7 @@ fn metadata(node_config: &Path, node_text: &str, cfg: &PipelineFile) -> Result<V
     if src != node_config {
         pipeline.insert("node_config_file".to_string(), node_config.display().to_string());
     }
-    let (model, weights) = model_identity(&cfg.params);
+    let (model, weights) = model_identity(&cfg.params, cfg.model.weights.as_deref());
     let build = BTreeMap::from([
         ("mountnet_version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
         ("model".to_string(), model),
@@ -288,7 +289,7 @@ mod tests {
 
     #[test]
     fn classical_estimator_has_no_weights() {
-        let (model, w) = model_identity(&PipelineConfig::default());
+        let (model, w) = model_identity(&PipelineConfig::default(), None);
         assert_eq!(model, "classical");
         assert_eq!(w, "none (classical estimator has no weights)");
     }

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Result};
-use mountnet_core::pipeline::PipelineConfig;
+use mountnet_core::pipeline::{EstimatorKind, PipelineConfig};
 use serde::{Deserialize, Serialize};
 
 /// Where raw IMU samples come from.
@@ -150,6 +150,21 @@ pub struct PipelineFile {
     /// Stage parameters (the same as the offline tools use).
     #[serde(default)]
     pub params: PipelineConfig,
+    /// Which weights the `mountnet` estimator runs.
+    #[serde(default)]
+    pub model: ModelFileConfig,
+}
+
+/// The `[model]` table: a weights file for the `mountnet` estimator instead
+/// of the weights built into the binaries (the offline tools' `--weights`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelFileConfig {
+    /// A weights file written by `mountnet train`, relative to the project
+    /// root. It needs `params.estimator = "mountnet"` and the `params.model`
+    /// of its architecture (`"default"` or `"paper"`); the launcher and the
+    /// infer node check both before they run it.
+    pub weights: Option<PathBuf>,
 }
 
 impl PipelineFile {
@@ -184,6 +199,14 @@ impl PipelineFile {
         if let Some(out) = &mut f.record.file {
             if out.is_relative() {
                 *out = base.join(&*out);
+            }
+        }
+        if let Some(w) = &mut f.model.weights {
+            if f.params.estimator != EstimatorKind::Mountnet {
+                return Err(anyhow!("{}: model.weights is set, but params.estimator is \"classical\": a weights file needs estimator = \"mountnet\" in [params]", path.display()));
+            }
+            if w.is_relative() {
+                *w = base.join(&*w);
             }
         }
         Ok(f)
