@@ -14,18 +14,16 @@ use crate::weights::{Model, ModelError, Net};
 
 /// Default weight of the classical estimator's evidence next to the network's
 /// ([`MountnetConfig::classical_weight`]).
-pub const DEFAULT_CLASSICAL_WEIGHT: f64 = MOUNTNET_DEFAULTS.classical_weight;
+pub const DEFAULT_CLASSICAL_WEIGHT: f64 = MountnetConfig::DEFAULT.classical_weight;
 
 /// Whether the default model hands over to the classical estimator once that
 /// has a confident estimate (see [`MountnetEstimator::with_handover`]).
-pub const DEFAULT_CLASSICAL_HANDOVER: bool = MOUNTNET_DEFAULTS.classical_handover;
+pub const DEFAULT_CLASSICAL_HANDOVER: bool = MountnetConfig::DEFAULT.classical_handover;
 
 /// The least classical confidence at which the default model hands over
 /// (see [`MountnetEstimator::with_handover_min_confidence`]; chosen on the
 /// training and validation drives, see the README).
-pub const DEFAULT_HANDOVER_MIN_CONFIDENCE: f64 = MOUNTNET_DEFAULTS.handover_min_confidence;
-
-const MOUNTNET_DEFAULTS: MountnetConfig = MountnetConfig::DEFAULT;
+pub const DEFAULT_HANDOVER_MIN_CONFIDENCE: f64 = MountnetConfig::DEFAULT.handover_min_confidence;
 
 /// A trained network as an estimator.
 ///
