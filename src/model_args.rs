@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use mountnet_core::pipeline::{EstimatorKind, ModelKind, PipelineConfig};
+use mountnet_core::pipeline::{EstimatorKind, ModelKind, MountnetConfig, PipelineConfig};
 use mountnet_core::smoother::SmootherMode;
 
 /// Which estimator, model and smoother to run.
@@ -112,11 +112,12 @@ impl ModelArgs {
         mn.classical_handover = self.classical_handover.unwrap_or(mn.classical_handover);
         mn.handover_min_confidence = self.handover_min_confidence.unwrap_or(mn.handover_min_confidence);
         cfg.classical.check()?;
-        if let Some(c) = self.handover_min_confidence.filter(|c| !(0.0..=1.0).contains(c)) {
-            return Err(format!("--handover-min-confidence {c}: must be a number from 0 to 1"));
+        // The flags' own values, named as the user typed them.
+        if let Some((c, p)) = self.handover_min_confidence.and_then(|c| MountnetConfig::confidence_problem(c).map(|p| (c, p))) {
+            return Err(format!("--handover-min-confidence {c}: {p}"));
         }
-        if let Some(w) = self.classical_weight.filter(|w| !(w.is_finite() && *w >= 0.0)) {
-            return Err(format!("--classical-weight {w}: must be a number, 0 or more"));
+        if let Some((w, p)) = self.classical_weight.and_then(|w| MountnetConfig::weight_problem(w).map(|p| (w, p))) {
+            return Err(format!("--classical-weight {w}: {p}"));
         }
         let mut cfg = self.params.iter().try_fold(cfg, |c, kv| apply_param(&c, kv))?;
         let model = mountnet_model::load_model_for(&cfg, self.weights.as_deref())?;

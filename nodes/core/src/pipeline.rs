@@ -125,13 +125,23 @@ impl MountnetConfig {
     /// confidence of 0.5.
     pub const DEFAULT: MountnetConfig = MountnetConfig { classical_weight: 2.0, classical_handover: true, handover_min_confidence: 0.5 };
 
+    /// What is wrong with `w` as a classical weight, if anything.
+    pub fn weight_problem(w: f64) -> Option<&'static str> {
+        (!(w.is_finite() && w >= 0.0)).then_some("must be a number, 0 or more")
+    }
+
+    /// What is wrong with `c` as the handover's least confidence, if anything.
+    pub fn confidence_problem(c: f64) -> Option<&'static str> {
+        (!(0.0..=1.0).contains(&c)).then_some("must be a number from 0 to 1")
+    }
+
     /// Check the ranges; the error names the parameter.
     pub fn check(&self) -> Result<(), String> {
-        if !(self.classical_weight.is_finite() && self.classical_weight >= 0.0) {
-            return Err(format!("mountnet.classical_weight = {}: must be a number, 0 or more", self.classical_weight));
+        if let Some(p) = Self::weight_problem(self.classical_weight) {
+            return Err(format!("mountnet.classical_weight = {}: {p}", self.classical_weight));
         }
-        if !(0.0..=1.0).contains(&self.handover_min_confidence) {
-            return Err(format!("mountnet.handover_min_confidence = {}: must be a number from 0 to 1", self.handover_min_confidence));
+        if let Some(p) = Self::confidence_problem(self.handover_min_confidence) {
+            return Err(format!("mountnet.handover_min_confidence = {}: {p}", self.handover_min_confidence));
         }
         Ok(())
     }
