@@ -133,7 +133,7 @@ impl ModelArgs {
         match (&self.weights, self.estimator) {
             (Some(w), _) => format!("mountnet ({})", w.display()),
             (None, EstimatorKind::Classical) => "classical".into(),
-            (None, EstimatorKind::Mountnet) => format!("mountnet/{:?}", self.model).to_lowercase(),
+            (None, EstimatorKind::Mountnet) => format!("mountnet/{}", self.model.name()),
         }
     }
 }

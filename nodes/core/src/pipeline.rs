@@ -53,6 +53,16 @@ pub enum ModelKind {
     Paper,
 }
 
+impl ModelKind {
+    /// The name a pipeline file and `--model` use: `"default"` or `"paper"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::Default => "default",
+            ModelKind::Paper => "paper",
+        }
+    }
+}
+
 impl std::str::FromStr for ModelKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {

@@ -86,8 +86,7 @@ pub fn load_model_checked(cfg: &PipelineConfig, weights: Option<&Path>) -> Resul
     if let (Some(m), Some(p)) = (&model, weights) {
         let kind = kind_of(m.info.arch);
         if kind != cfg.model {
-            let name = |k: ModelKind| if k == ModelKind::Paper { "paper" } else { "default" };
-            return Err(format!("{}: holds a {} model, but params.model is \"{}\": set model = \"{}\" in [params]", p.display(), m.info.arch.name(), name(cfg.model), name(kind)));
+            return Err(format!("{}: holds a {} model, but params.model is \"{}\": set model = \"{}\" in [params]", p.display(), m.info.arch.name(), cfg.model.name(), kind.name()));
         }
     }
     Ok(model)
