@@ -121,7 +121,10 @@ pub fn run(a: RunArgs) -> Result<()> {
     let mut file = PipelineFile::load(&a.config)?;
     // A `[model]` weights file that is missing, corrupt or of the wrong
     // architecture stops the launch here, with one line, not in the infer node.
-    mountnet_model::load_model_checked(&file.params, file.model.weights.as_deref()).map_err(|e| anyhow!("{}: model.weights: {e}", a.config.display()))?;
+    // (The built-in weights need no check: the infer node loads them.)
+    if let Some(w) = file.model.weights.as_deref() {
+        mountnet_model::load_model_checked(&file.params, Some(w)).map_err(|e| anyhow!("{}: model.weights: {e}", a.config.display()))?;
+    }
     if let Some(s) = a.speed {
         match &mut file.source {
             mountnet_runtime::config::SourceConfig::Replay { speed, .. } => *speed = s,
