@@ -124,6 +124,10 @@ fn param_overrides_reach_the_stages_and_bad_ones_are_named() {
     assert_clean_error(&mountnet(&["estimate", f, "--param", "classical"]), &["--param", "KEY=VALUE"]);
     assert_clean_error(&mountnet(&["estimate", f, "--param", "classical.lowpass_s=-1"]), &["--param", "classical.lowpass_s = -1", "from 0 (off) to 5 s"]);
     assert_clean_error(&mountnet(&["eval", "--data", "recordings", "--param", "classical.memory_s=0"]), &["classical.memory_s = 0", "above 0"]);
+    assert_clean_error(&mountnet(&["estimate", f, "--param", "motion.lowpass_s=9"]), &["--param", "motion.lowpass_s = 9", "0 to 5 s"]);
+    // The motion detector's moving average reaches the stage: on this drive it changes the answer.
+    let lowpassed = json_lines(&mountnet(&["estimate", f, "--json", "--param", "motion.lowpass_s=0.5", "--param", "motion.acc_h_std_m_s2=0.3"]));
+    assert_ne!(plain, lowpassed, "motion.lowpass_s changed nothing");
 }
 
 #[test]

@@ -8,7 +8,7 @@ use crate::estimator::{Classical, ClassicalConfig, Estimator};
 use crate::message::{ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_ACCUMULATED, RAW_FLAG_MOVING, RAW_FLAG_REMOUNT, RAW_FLAG_VALID, RAW_FLAG_WINDOW};
 use crate::preprocess::{PreprocessConfig, PreprocessStats, Preprocessor};
 use crate::smoother::{Smoother, SmootherConfig, SmootherMode, CLASSICAL_N, DEFAULT_MODEL_MEMORY_S, FUSION_MEMORY_S, MAX_N};
-use crate::window::{Motion, MotionConfig, Step, Windower};
+use crate::window::{MotionConfig, Step, Windower};
 
 /// A pipeline stage: one input in, zero or more outputs appended to `out`.
 /// Implementations must not allocate per call once `out` has capacity.
@@ -159,9 +159,10 @@ impl MountnetConfig {
 
 impl PipelineConfig {
     /// Check every stage's parameter ranges; the error names the parameter
-    /// (`classical.…` or `mountnet.…`).
+    /// (`classical.…`, `motion.…` or `mountnet.…`).
     pub fn check(&self) -> Result<(), String> {
         self.classical.check()?;
+        self.motion.check()?;
         self.mountnet.check()
     }
 
@@ -241,7 +242,7 @@ impl Stage for InferStage {
         self.seq += 1;
         if step == Step::Full {
             let w = self.windower.window();
-            let moving = Motion::of(w).is_moving(&self.motion);
+            let moving = self.motion.moving(w);
             let ev = self.estimator.update(w, moving);
             raw.flags |= RAW_FLAG_WINDOW;
             if moving {

@@ -129,11 +129,35 @@ pub struct MotionConfig {
     pub gyro_rms_rad_s: f64,
     /// Moving if the horizontal specific-force deviation exceeds this, m/s².
     pub acc_h_std_m_s2: f64,
+    /// Seconds of moving average the statistics are taken over (0: the raw
+    /// samples). The thresholds then apply to the averaged signals.
+    pub lowpass_s: f64,
 }
 
 impl Default for MotionConfig {
     fn default() -> Self {
-        MotionConfig { gyro_rms_rad_s: 0.02, acc_h_std_m_s2: 0.12 }
+        MotionConfig { gyro_rms_rad_s: 0.02, acc_h_std_m_s2: 0.12, lowpass_s: 0.0 }
+    }
+}
+
+impl MotionConfig {
+    /// Whether the vehicle moved during `w`, by these thresholds.
+    pub fn moving(&self, w: &Window) -> bool {
+        let len = (self.lowpass_s * crate::preprocess::OUTPUT_RATE_HZ).round() as usize;
+        Motion::of_lowpassed(w, len).is_moving(self)
+    }
+
+    /// What is wrong with these thresholds, if anything.
+    pub fn check(&self) -> Result<(), String> {
+        for (name, v) in [("gyro_rms_rad_s", self.gyro_rms_rad_s), ("acc_h_std_m_s2", self.acc_h_std_m_s2)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("motion.{name} = {v} is out of range: a threshold is finite and ≥ 0"));
+            }
+        }
+        if !(0.0..=WINDOW_LEN as f64 / crate::preprocess::OUTPUT_RATE_HZ).contains(&self.lowpass_s) {
+            return Err(format!("motion.lowpass_s = {} is out of range: 0 to 5 s (one window)", self.lowpass_s));
+        }
+        Ok(())
     }
 }
 
@@ -154,6 +178,42 @@ impl Motion {
         Motion { gyro_rms: (g2 / n).sqrt(), acc_h_std: var.max(0.0).sqrt() }
     }
 
+    /// The statistics of the window's `len`-sample moving average (the
+    /// averages that lie wholly inside the window). Vehicle dynamics are
+    /// below 1 Hz; an idling engine shakes at several Hz, which a 0.5 s
+    /// average mostly removes. `len` 0 or 1 is [`Motion::of`].
+    pub fn of_lowpassed(w: &Window, len: usize) -> Motion {
+        if len <= 1 {
+            return Motion::of(w);
+        }
+        let len = len.min(WINDOW_LEN);
+        let mut run = [0.0f64; 5];
+        let (mut g2, mut sx, mut sy, mut sxx, mut syy, mut n) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for (i, s) in w.data.iter().enumerate() {
+            for (r, v) in run.iter_mut().zip([s[0], s[1], s[3], s[4], s[5]]) {
+                *r += v as f64;
+            }
+            if i >= len {
+                let old = &w.data[i - len];
+                for (r, v) in run.iter_mut().zip([old[0], old[1], old[3], old[4], old[5]]) {
+                    *r -= v as f64;
+                }
+            }
+            if i + 1 >= len {
+                let k = 1.0 / len as f64;
+                let [x, y, gx, gy, gz] = run.map(|r| r * k);
+                g2 += gx * gx + gy * gy + gz * gz;
+                sx += x;
+                sy += y;
+                sxx += x * x;
+                syy += y * y;
+                n += 1.0;
+            }
+        }
+        let var = (sxx / n - (sx / n).powi(2)) + (syy / n - (sy / n).powi(2));
+        Motion { gyro_rms: (g2 / n).sqrt(), acc_h_std: var.max(0.0).sqrt() }
+    }
+
     /// Whether the vehicle moved during the window.
     pub fn is_moving(&self, cfg: &MotionConfig) -> bool {
         self.gyro_rms > cfg.gyro_rms_rad_s || self.acc_h_std > cfg.acc_h_std_m_s2
@@ -163,6 +223,64 @@ impl Motion {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A window of 5 s: a slow forward acceleration (0.1 Hz) plus a 5 Hz
+    /// lateral shake and yaw-rate shake, as an idling engine gives.
+    fn shaken_window(slow: f32, shake: f32) -> Window {
+        let mut w = Window::default();
+        for (i, s) in w.data.iter_mut().enumerate() {
+            let t = i as f32 / 20.0;
+            let ph = 2.0 * std::f32::consts::PI * 5.0 * t + 0.3;
+            s[0] = slow * (2.0 * std::f32::consts::PI * 0.1 * t).sin();
+            s[1] = shake * ph.sin();
+            s[5] = 0.1 * shake * ph.cos();
+        }
+        w
+    }
+
+    #[test]
+    fn the_moving_average_statistics_equal_a_direct_computation() {
+        let w = shaken_window(0.4, 0.6);
+        assert_eq!(Motion::of_lowpassed(&w, 1), Motion::of(&w));
+        let len = 10;
+        let avg: Vec<[f64; 6]> = (len - 1..WINDOW_LEN)
+            .map(|end| {
+                let mut a = [0.0; 6];
+                for s in &w.data[end + 1 - len..=end] {
+                    for (x, v) in a.iter_mut().zip(s) {
+                        *x += *v as f64 / len as f64;
+                    }
+                }
+                a
+            })
+            .collect();
+        let n = avg.len() as f64;
+        let g = (avg.iter().map(|a| a[3] * a[3] + a[4] * a[4] + a[5] * a[5]).sum::<f64>() / n).sqrt();
+        let var = |k: usize| avg.iter().map(|a| a[k] * a[k]).sum::<f64>() / n - (avg.iter().map(|a| a[k]).sum::<f64>() / n).powi(2);
+        let m = Motion::of_lowpassed(&w, len);
+        assert!((m.gyro_rms - g).abs() < 1e-9 && (m.acc_h_std - (var(0) + var(1)).sqrt()).abs() < 1e-9, "{m:?}");
+    }
+
+    #[test]
+    fn the_lowpassed_detector_ignores_a_shake_and_keeps_slow_motion() {
+        let cfg = MotionConfig { gyro_rms_rad_s: 0.006, acc_h_std_m_s2: 0.12, lowpass_s: 0.5 };
+        let raw = MotionConfig { lowpass_s: 0.0, ..MotionConfig::default() };
+        let idle = shaken_window(0.0, 0.6);
+        assert!(raw.moving(&idle), "the raw detector takes the shake for motion: {:?}", Motion::of(&idle));
+        assert!(!cfg.moving(&idle), "{:?}", Motion::of_lowpassed(&idle, 10));
+        let driving = shaken_window(0.4, 0.6);
+        assert!(cfg.moving(&driving), "{:?}", Motion::of_lowpassed(&driving, 10));
+    }
+
+    #[test]
+    fn motion_check_names_the_bad_value() {
+        assert!(MotionConfig::default().check().is_ok());
+        let e = MotionConfig { lowpass_s: 6.0, ..MotionConfig::default() }.check().unwrap_err();
+        assert!(e.contains("motion.lowpass_s = 6"), "{e}");
+        let e = MotionConfig { gyro_rms_rad_s: f64::NAN, ..MotionConfig::default() }.check().unwrap_err();
+        assert!(e.contains("motion.gyro_rms_rad_s = NaN"), "{e}");
+        assert!(MotionConfig { lowpass_s: -1.0, ..MotionConfig::default() }.check().is_err());
+    }
 
     #[test]
     fn steps_every_half_second_windows_after_five() {

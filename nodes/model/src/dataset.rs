@@ -8,7 +8,7 @@
 use mountnet_core::drive::Drive;
 use mountnet_core::message::{ImuSample, LevelSample};
 use mountnet_core::preprocess::{PreprocessConfig, Preprocessor};
-use mountnet_core::window::{Motion, MotionConfig, Window, CHANNELS, WINDOW_LEN};
+use mountnet_core::window::{MotionConfig, Window, CHANNELS, WINDOW_LEN};
 use nalgebra::{Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
@@ -198,7 +198,7 @@ pub fn track_from_samples(name: &str, label_deg: f64, weight: f32, samples: &[Im
             (0..=(seg.len() - WINDOW_LEN) / HOP)
                 .map(|i| {
                     w.data.copy_from_slice(&seg[i * HOP..i * HOP + WINDOW_LEN]);
-                    Motion::of(&w).is_moving(motion)
+                    motion.moving(&w)
                 })
                 .collect()
         })

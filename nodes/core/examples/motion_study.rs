@@ -1,0 +1,64 @@
+//! Motion-detector study: for every full window of the given drives, the
+//! window's motion statistics and the GNSS reference speed over it.
+//!
+//! `cargo run --release -p mountnet-core --example motion_study -- DRIVE.csv… > motion.csv`
+//!
+//! The reference speed is only read here, to label windows; the estimators
+//! never see it.
+
+use std::io::Write;
+
+use mountnet_core::csv_reader::{read_csv, CsvOptions};
+use mountnet_core::preprocess::{PreprocessConfig, Preprocessor};
+use mountnet_core::window::{Motion, Step, Windower};
+
+fn main() {
+    let mut stdout = std::io::stdout().lock();
+    // A closed pipe (`| head`) ends the study quietly.
+    if writeln!(stdout, "drive,t_s,gyro_rms,acc_h_std,lp_gyro_rms,lp_acc_h_std,speed_min,speed_max").is_err() {
+        return;
+    }
+    for path in std::env::args().skip(1) {
+        let drive = match read_csv(std::path::Path::new(&path), &CsvOptions::default()) {
+            Ok(d) => d,
+            Err(e) => {
+                eprintln!("{e}");
+                std::process::exit(1);
+            }
+        };
+        let name = std::path::Path::new(&path).file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| path.clone());
+        let mut pre = Preprocessor::new(PreprocessConfig::default());
+        let mut win = Windower::new();
+        let mut out = Vec::new();
+        let t0 = drive.samples.first().map(|s| s.t_ns).unwrap_or(0);
+        // Speed by time (the samples are mostly in order; sort a copy).
+        let mut sp: Vec<(u64, f32)> = drive.samples.iter().zip(&drive.speed).map(|(s, v)| (s.t_ns, *v)).collect();
+        sp.sort_by_key(|p| p.0);
+        for s in &drive.samples {
+            out.clear();
+            pre.push(s, &mut out);
+            for l in &out {
+                if win.push(l) != Some(Step::Full) {
+                    continue;
+                }
+                let w = win.window();
+                let m = Motion::of(w);
+                let lp = Motion::of_lowpassed(w, 10);
+                let (t1, t0w) = (w.t_ns, w.t_ns.saturating_sub(5_000_000_000));
+                let lo = sp.partition_point(|p| p.0 < t0w);
+                let hi = sp.partition_point(|p| p.0 <= t1);
+                let (mut mn, mut mx) = (f32::INFINITY, f32::NEG_INFINITY);
+                for p in &sp[lo..hi] {
+                    if p.1.is_finite() {
+                        mn = mn.min(p.1);
+                        mx = mx.max(p.1);
+                    }
+                }
+                let t = (w.t_ns - t0) as f64 * 1e-9;
+                if writeln!(stdout, "{name},{t:.2},{:.5},{:.5},{:.5},{:.5},{mn},{mx}", m.gyro_rms, m.acc_h_std, lp.gyro_rms, lp.acc_h_std).is_err() {
+                    return;
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,50 @@
+#!/usr/bin/env python3
+"""The motion detector against the GNSS reference speed (README, "The motion detector").
+
+Runs the `motion_study` example of mountnet-core over the train and val drives of
+models/split.json (never the test drives) and prints, for the shipped raw detector
+and for 0.5 s moving-average variants, the share of moving windows (speed above
+1.5 m/s throughout) flagged moving and of stationary windows (speed below 0.3 m/s
+throughout) flagged moving. The speed only labels windows here; no estimator reads it.
+
+Usage: python3 scripts/motion_study.py [DATA_DIR]   (default ../shared/data)
+Needs: cargo build --release -p mountnet-core --example motion_study
+"""
+import csv
+import glob
+import io
+import json
+import os
+import subprocess
+import sys
+
+data = sys.argv[1] if len(sys.argv) > 1 else "../shared/data"
+split = json.load(open("models/split.json"))
+names = set(split["train"] + split["val"])
+files = sorted(f for f in glob.glob(os.path.join(data, "*", "*.csv")) if os.path.basename(f)[:-4] in names)
+if not files:
+    sys.exit(f"motion_study: no train or val drive found under {data}")
+exe = "target/release/examples/motion_study"
+if not os.path.exists(exe):
+    sys.exit(f"motion_study: {exe} is missing; run cargo build --release -p mountnet-core --example motion_study")
+out = subprocess.run([exe, *files], check=True, capture_output=True, text=True).stdout
+rows = list(csv.DictReader(io.StringIO(out)))
+for r in rows:
+    for k in r:
+        if k != "drive":
+            r[k] = float(r[k])
+stationary = [r for r in rows if r["speed_max"] < 0.3]
+moving = [r for r in rows if r["speed_min"] > 1.5]
+print(f"{len(files)} drives, {len(rows)} windows: {len(moving)} moving, {len(stationary)} stationary")
+
+
+def share(rs, f):
+    return 100.0 * sum(1 for r in rs if f(r)) / max(1, len(rs))
+
+
+print("detector                              moving flagged moving   stationary flagged moving")
+variants = [("raw, 0.02 rad/s, 0.12 m/s2 (shipped)", "gyro_rms", "acc_h_std", 0.02, 0.12)]
+variants += [(f"0.5 s average, {g} rad/s, {a} m/s2", "lp_gyro_rms", "lp_acc_h_std", g, a) for g, a in [(0.006, 0.08), (0.006, 0.10), (0.01, 0.10), (0.006, 0.12), (0.01, 0.12)]]
+for label, kg, ka, g, a in variants:
+    f = lambda r: r[kg] > g or r[ka] > a
+    print(f"{label:38s} {share(moving, f):10.2f} %            {share(stationary, f):6.1f} %")
