@@ -178,7 +178,7 @@ fn check_metadata(v: &serde_json::Value, cfg: &Path) {
     let b = &v["metadata"]["build"];
     assert_eq!(b["mountnet_version"].as_str(), Some(env!("CARGO_PKG_VERSION")), "{b}");
     assert_eq!(b["model"].as_str(), Some("classical"), "{b}");
-    assert_eq!(b["weights_sha256"].as_str(), Some("none (classical estimator has no weights)"), "{b}");
+    assert_eq!(b["weights_fnv1a"].as_str(), Some("none (classical estimator has no weights)"), "{b}");
 }
 
 #[test]

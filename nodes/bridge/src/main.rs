@@ -56,7 +56,7 @@ fn run() -> Result<()> {
         estimate: None,
         config: toml::to_string(&file).unwrap_or_default(),
         estimator: format!("{:?}", file.params.estimator).to_lowercase(),
-        model_hash: mountnet_model::model_identity(&file.params, file.model.weights.as_deref()),
+        model_hash: mountnet_model::ModelIdentity::of(&file.params, file.model.weights.as_deref()).to_string(),
         version: env!("CARGO_PKG_VERSION").into(),
         resets: 0,
     }));

@@ -104,14 +104,61 @@ pub fn make_estimator_from(cfg: &PipelineConfig, model: Option<&Model>) -> Resul
     }
 }
 
-/// Identity of the model a config runs, for recordings and status queries:
-/// `"<estimator>/<model> <hash>"`, or `"classical (no weights)"`.
-pub fn model_identity(cfg: &PipelineConfig, weights: Option<&Path>) -> String {
-    match cfg.estimator {
-        EstimatorKind::Classical => "classical (no weights)".to_string(),
-        EstimatorKind::Mountnet => match load_model(cfg, weights) {
-            Ok(m) => format!("mountnet/{} {}", m.info.arch.name(), m.hash()),
-            Err(e) => format!("mountnet (unloadable: {e})"),
-        },
+/// Which estimator and weights a config runs, for recordings (the recorder's
+/// `build` metadata) and status queries (the bridge).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ModelIdentity {
+    /// `"classical"`, `"mountnet/<architecture>"`, or `"mountnet"` when the
+    /// weights could not be loaded.
+    pub model: String,
+    /// The weights that run.
+    pub weights: WeightsIdentity,
+}
+
+/// The weights part of a [`ModelIdentity`].
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum WeightsIdentity {
+    /// The classical estimator has no weights.
+    None,
+    /// [`Model::hash`]: FNV-1a over the f32 values of the sorted tensors, 16 hex digits.
+    Fnv1a(String),
+    /// The weights could not be loaded: why.
+    Unloadable(String),
+}
+
+impl ModelIdentity {
+    /// The identity of what `cfg` runs: the embedded weights of `cfg.model`,
+    /// or the `weights` file.
+    pub fn of(cfg: &PipelineConfig, weights: Option<&Path>) -> ModelIdentity {
+        match cfg.estimator {
+            EstimatorKind::Classical => ModelIdentity { model: "classical".into(), weights: WeightsIdentity::None },
+            EstimatorKind::Mountnet => match load_model(cfg, weights) {
+                Ok(m) => ModelIdentity { model: format!("mountnet/{}", m.info.arch.name()), weights: WeightsIdentity::Fnv1a(m.hash()) },
+                Err(e) => ModelIdentity { model: "mountnet".into(), weights: WeightsIdentity::Unloadable(e.to_string()) },
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for WeightsIdentity {
+    /// The hash, `none (classical estimator has no weights)` or `unloadable: …`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            WeightsIdentity::None => f.write_str("none (classical estimator has no weights)"),
+            WeightsIdentity::Fnv1a(h) => f.write_str(h),
+            WeightsIdentity::Unloadable(e) => write!(f, "unloadable: {e}"),
+        }
+    }
+}
+
+impl std::fmt::Display for ModelIdentity {
+    /// One line: `"mountnet/<model> <hash>"`, `"classical (no weights)"` or
+    /// `"mountnet (unloadable: …)"`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.weights {
+            WeightsIdentity::None => write!(f, "{} (no weights)", self.model),
+            WeightsIdentity::Fnv1a(h) => write!(f, "{} {h}", self.model),
+            WeightsIdentity::Unloadable(e) => write!(f, "{} (unloadable: {e})", self.model),
+        }
     }
 }

@@ -27,7 +27,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::{ipc, CallbackProgression, WaitSetBuilder};
 use iceoryx2::waitset::WaitSetRunResult;
 use mountnet_core::message::{Health, ImuSample, LevelSample, RawYaw, YawEstimate};
-use mountnet_core::pipeline::{EstimatorKind, PipelineConfig};
+use mountnet_model::ModelIdentity;
 use mountnet_runtime::bus::{open_node, BusPublisher, BusSubscriber, HEALTH};
 use mountnet_runtime::config::PipelineFile;
 
@@ -43,20 +43,6 @@ struct Args {
     /// Pipeline config (its `[record]` and `[params]` are used; the file's text is recorded).
     #[arg(long, default_value = "config/pipeline.toml")]
     config: PathBuf,
-}
-
-/// The estimator's identity for the `build` metadata: (model, hash of its weights).
-/// The classical estimator has no weights; MountNet gives its architecture and the
-/// FNV-1a hash of the weights it runs, the embedded ones or the `[model]` weights
-/// file (the same hash the bridge's status shows).
-pub fn model_identity(params: &PipelineConfig, weights: Option<&Path>) -> (String, String) {
-    match params.estimator {
-        EstimatorKind::Classical => ("classical".to_string(), "none (classical estimator has no weights)".to_string()),
-        EstimatorKind::Mountnet => match mountnet_model::load_model(params, weights) {
-            Ok(m) => (format!("mountnet/{}", m.info.arch.name()), m.hash()),
-            Err(e) => ("mountnet".to_string(), format!("unloadable: {e}")),
-        },
-    }
 }
 
 /// Names the user's config file when `--config` is a launcher's resolved copy of it, so
@@ -89,11 +75,12 @@ fn metadata(node_config: &Path, node_text: &str, cfg: &PipelineFile) -> Result<V
     if src != node_config {
         pipeline.insert("node_config_file".to_string(), node_config.display().to_string());
     }
-    let (model, weights) = model_identity(&cfg.params, cfg.model.weights.as_deref());
+    // The same identity the bridge's status shows.
+    let id = ModelIdentity::of(&cfg.params, cfg.model.weights.as_deref());
     let build = BTreeMap::from([
         ("mountnet_version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
-        ("model".to_string(), model),
-        ("weights_sha256".to_string(), weights),
+        ("weights_fnv1a".to_string(), id.weights.to_string()),
+        ("model".to_string(), id.model),
     ]);
     Ok(vec![("pipeline".to_string(), pipeline), ("build".to_string(), build)])
 }
@@ -289,9 +276,10 @@ mod tests {
 
     #[test]
     fn classical_estimator_has_no_weights() {
-        let (model, w) = model_identity(&PipelineConfig::default(), None);
-        assert_eq!(model, "classical");
-        assert_eq!(w, "none (classical estimator has no weights)");
+        let id = ModelIdentity::of(&mountnet_core::pipeline::PipelineConfig::default(), None);
+        assert_eq!(id.model, "classical");
+        assert_eq!(id.weights.to_string(), "none (classical estimator has no weights)");
+        assert_eq!(id.to_string(), "classical (no weights)");
     }
 
     #[test]
