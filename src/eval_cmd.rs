@@ -7,7 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use mountnet_core::convention::angle_diff_deg;
-use mountnet_core::eval::{error_curve, fnv1a, run_drive, summarise, summarise_change, ChangeSummary, Run, Summary};
+use mountnet_core::eval::{error_curve, fnv1a, run_drive, Change, summarise, summarise_change, ChangeSummary, Run, Summary};
 use mountnet_core::pipeline::PipelineConfig;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -47,6 +47,11 @@ pub struct EvalArgs {
     /// yaw, truth, state, confidence) to traces.json, change runs included.
     #[arg(long)]
     pub traces: bool,
+    /// In the mid-drive change runs, reset the alignment at the change, as
+    /// the user who re-mounted the box would with a reset command: measures
+    /// how fast the estimator converges afresh, without re-mount detection.
+    #[arg(long)]
+    pub reset_at_change: bool,
     #[command(flatten)]
     pub csv: CsvArgs,
 }
@@ -80,6 +85,8 @@ struct Report {
     overall: Summary,
     by_group: BTreeMap<String, Summary>,
     change: ChangeSummary,
+    /// Whether the change runs reset the alignment at the change (`--reset-at-change`).
+    reset_at_change: bool,
     per_drive: Vec<DriveRow>,
     error_curve: Vec<mountnet_core::eval::AtTime>,
 }
@@ -155,7 +162,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         };
         let half = drive.duration_s() / 2.0;
         if half >= 15.0 {
-            change_runs.push(run_drive(&drive, &group, base, first, Some((half, second)), &cfg, &factory).map_err(anyhow::Error::msg)?);
+            let change = Change { at_s: half, second_deg: second, reset: a.reset_at_change };
+            change_runs.push(run_drive(&drive, &group, base, first, Some(change), &cfg, &factory).map_err(anyhow::Error::msg)?);
         }
         let errs: Vec<f64> = drive_runs.iter().flat_map(|r| r.steps.iter().filter_map(|s| s.err())).collect();
         let finals: Vec<f64> = drive_runs.iter().map(|r| r.steps.last().and_then(|s| s.err()).unwrap_or(180.0)).collect();
@@ -216,6 +224,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         overall,
         by_group,
         change,
+        reset_at_change: a.reset_at_change,
         per_drive: rows,
         error_curve: curve,
     };
@@ -268,8 +277,13 @@ fn print_report(r: &Report) {
     }
     let c = &r.change;
     println!(
-        "mid-drive change ({} runs, ≥30°): back under 8° after median {} s ({:.0}% recovered), MAE after change {:.2}°",
-        c.runs, fmt_opt(c.back_under_8deg.median_s), c.back_under_8deg.fraction * 100.0, c.after_change.mae
+        "mid-drive change ({} runs, ≥30°{}): back under 8° after median {} s ({:.0}% recovered, {:.0}% within 10 s), MAE after change {:.2}°",
+        c.runs,
+        if r.reset_at_change { ", reset at the change" } else { "" },
+        fmt_opt(c.back_under_8deg.median_s),
+        c.back_under_8deg.fraction * 100.0,
+        c.within_10s * 100.0,
+        c.after_change.mae
     );
     println!("per drive (MAE of smoothed, mean |final error|, worst |final error|):");
     for d in &r.per_drive {

@@ -124,7 +124,7 @@ fn param_overrides_reach_the_stages_and_bad_ones_are_named() {
     assert_clean_error(&mountnet(&["estimate", f, "--param", "classical"]), &["--param", "KEY=VALUE"]);
     assert_clean_error(&mountnet(&["estimate", f, "--param", "classical.lowpass_s=-1"]), &["--param", "classical.lowpass_s = -1", "from 0 (off) to 5 s"]);
     assert_clean_error(&mountnet(&["eval", "--data", "recordings", "--param", "classical.memory_s=0"]), &["classical.memory_s = 0", "above 0"]);
-    assert_clean_error(&mountnet(&["estimate", f, "--param", "motion.lowpass_s=9"]), &["--param", "motion.lowpass_s = 9", "0 to 5 s"]);
+    assert_clean_error(&mountnet(&["estimate", f, "--param", "motion.lowpass_s=9"]), &["--param", "motion.lowpass_s = 9", "from 0 (off) to 5 s"]);
     // The motion detector's moving average reaches the stage: on this drive it changes the answer.
     let lowpassed = json_lines(&mountnet(&["estimate", f, "--json", "--param", "motion.lowpass_s=0.5", "--param", "motion.acc_h_std_m_s2=0.3"]));
     assert_ne!(plain, lowpassed, "motion.lowpass_s changed nothing");
@@ -301,8 +301,19 @@ fn eval_writes_table_json_and_plots() {
         let (first, last) = (steps[0]["truth_deg"].as_f64().unwrap(), steps[steps.len() - 1]["truth_deg"].as_f64().unwrap());
         assert!(wrap(first - last).abs() >= 30.0 - 1e-9, "a change run's truth moved by {}", wrap(first - last));
     }
+    // --reset-at-change: the same constant runs; the change runs start afresh at the change.
+    let d3 = tmpdir("eval3");
+    let out3 = mountnet(&["eval", "--data", root().join("recordings").to_str().unwrap(), "--rotations", "2", "--seed", "7", "--out", d3.to_str().unwrap(), "--no-plots", "--reset-at-change"]);
+    assert!(out3.status.success(), "{}", String::from_utf8_lossy(&out3.stderr));
+    let table3 = String::from_utf8(out3.stdout).unwrap();
+    assert!(table3.contains("reset at the change") && table3.contains("within 10 s"), "{table3}");
+    let report3: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d3.join("eval.json")).unwrap()).unwrap();
+    assert_eq!((report3["reset_at_change"].as_bool(), report["reset_at_change"].as_bool()), (Some(true), Some(false)));
+    assert_eq!(report3["overall"], report["overall"]);
+    assert_ne!(report3["change"]["after_change"], report["change"]["after_change"], "the reset changed nothing after the change");
     std::fs::remove_dir_all(&d).ok();
     std::fs::remove_dir_all(&d2).ok();
+    std::fs::remove_dir_all(&d3).ok();
 }
 
 /// Inputs found by the MCAP fuzzer: a 29- or 35-byte file whose string length

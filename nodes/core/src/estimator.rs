@@ -96,6 +96,13 @@ pub struct ClassicalConfig {
     /// (eliminated like its start speed), so that a lateral accelerometer
     /// bias and a yaw-rate bias do not fit as a speed.
     pub kinematic_bias: bool,
+    /// Kinematic method: no estimate until the fit holds this many seconds
+    /// of moving samples (at least 1 s; default 5 s, one window). The first
+    /// window of a drive brings 5 s at once, but after a reset, or when the
+    /// drive starts standing still, the statistics grow by one step's 0.5 s
+    /// at a time, and a fit of 1 s is often wrong (see the README, "Reset at
+    /// the change").
+    pub kinematic_min_s: f64,
     /// Low-pass the samples that enter the turn, straight-axis and
     /// kinematic statistics with a causal moving average of this length,
     /// seconds (0 = off; at most 5; default 0.5).  Vehicle dynamics are
@@ -138,6 +145,7 @@ impl ClassicalConfig {
             ("vertical_min_vote", self.vertical_min_vote),
             ("kinematic_min_vote", self.kinematic_min_vote),
             ("kinematic_gate_sigmas", self.kinematic_gate_sigmas),
+            ("kinematic_min_s", self.kinematic_min_s),
             ("min_turning_s", self.min_turning_s),
             ("turns_alone_min_turning_s", self.turns_alone_min_turning_s),
         ];
@@ -196,6 +204,7 @@ impl Default for ClassicalConfig {
             kinematic_min_vote: 3.0,
             kinematic_gate_sigmas: 5.0,
             kinematic_bias: true,
+            kinematic_min_s: 5.0,
             lowpass_s: 0.5,
             min_turning_s: 8.0,
             turns_alone_min_turning_s: 15.0,
@@ -509,7 +518,7 @@ impl Kinematic {
         let q = [self.q[0] + oq[0], self.q[1] + oq[1], self.q[2] + oq[2]];
         let v = [self.v[0] + ov[0], self.v[1] + ov[1]];
         let (w2, n) = (self.w2 + ow2, self.n + self.len as f64);
-        if n < 20.0 || w2 <= 1e-9 {
+        if n < 20.0_f64.max(cfg.kinematic_min_s * OUTPUT_RATE_HZ) || w2 <= 1e-9 {
             return None;
         }
         let (l0, l1, theta_big) = sym2_eigen(q);

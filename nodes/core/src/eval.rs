@@ -73,28 +73,51 @@ pub struct Run {
     pub stats: PreprocessStats,
 }
 
-/// Run one drive with a constant rotation (or a change at `change.0` seconds to `change.1`).
+/// A mid-drive change of the mounting, for [`run_drive`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Change {
+    /// When, seconds after the drive's first sample.
+    pub at_s: f64,
+    /// The rotation from then on, degrees (the first is the run's rotation).
+    pub second_deg: f64,
+    /// Reset the alignment at the change, as a reset command from the user
+    /// who re-mounted the box would ([`Pipeline::reset_alignment`]).
+    pub reset: bool,
+}
+
+/// Run one drive with a constant rotation, or with a [`Change`].
 pub fn run_drive(
     drive: &Drive,
     group: &str,
     base_deg: f64,
     rotation_deg: f64,
-    change: Option<(f64, f64)>,
+    change: Option<Change>,
     cfg: &PipelineConfig,
     factory: EstimatorFactory<'_>,
 ) -> Result<Run, String> {
     let mut samples = drive.samples.clone();
     let t0 = samples.first().map(|s| s.t_ns).unwrap_or(0);
-    let t_change = change.map(|(t, _)| t0 + (t * 1e9) as u64);
+    let t_change = change.map(|c| t0 + (c.at_s * 1e9) as u64);
     let ok = match (change, t_change) {
-        (Some((_, second)), Some(tc)) => rotate_samples_with_change(&mut samples, rotation_deg, second, tc),
+        (Some(c), Some(tc)) => rotate_samples_with_change(&mut samples, rotation_deg, c.second_deg, tc),
         _ => rotate_samples(&mut samples, rotation_deg),
     };
     if !ok {
         return Err(format!("{}: no finite sample to rotate", drive.meta.name));
     }
     let mut p = Pipeline::with_factory(cfg, factory)?;
-    let est = p.run(&samples);
+    let est = match (change, t_change) {
+        (Some(c), Some(tc)) if c.reset => {
+            // Samples in file order: the reset comes at the first one from the change on.
+            let at = samples.iter().position(|s| s.t_ns >= tc).unwrap_or(samples.len());
+            let mut est = p.run(&samples[..at]);
+            p.reset_alignment();
+            est.extend(p.run(&samples[at..]));
+            est
+        }
+        _ => p.run(&samples),
+    };
+    let change = change.map(|c| (c.at_s, c.second_deg));
     let truth = |t: u64| match (change, t_change) {
         (Some((_, second)), Some(tc)) if t >= tc => wrap_deg(base_deg + second),
         _ => wrap_deg(base_deg + rotation_deg),
@@ -293,6 +316,8 @@ pub struct ChangeSummary {
     pub back_under_8deg: TimeStats,
     /// Smoothed error over the second half.
     pub after_change: ErrorStats,
+    /// Fraction of the runs back under 8° within 10 s of the change (and staying there).
+    pub within_10s: f64,
 }
 
 /// Summarise change runs.
@@ -305,7 +330,13 @@ pub fn summarise_change(runs: &[&Run]) -> ChangeSummary {
         times.push(time_to_stay_under(&after, 8.0).map(|t| t - tc));
         errs.extend(after.iter().filter_map(|s| s.err()));
     }
-    ChangeSummary { runs: times.len(), back_under_8deg: TimeStats::of(&times), after_change: ErrorStats::of(errs.into_iter()) }
+    let within = times.iter().filter(|t| t.is_some_and(|t| t <= 10.0)).count();
+    ChangeSummary {
+        runs: times.len(),
+        within_10s: within as f64 / times.len().max(1) as f64,
+        back_under_8deg: TimeStats::of(&times),
+        after_change: ErrorStats::of(errs.into_iter()),
+    }
 }
 
 /// A stable 64-bit FNV-1a hash (for per-drive seeds that do not depend on the drive set).

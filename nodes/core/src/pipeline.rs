@@ -321,6 +321,13 @@ impl Pipeline {
         }
     }
 
+    /// Forget the learned alignment in the estimator and the smoother, as the
+    /// nodes do on a reset command (the levelling is kept).
+    pub fn reset_alignment(&mut self) {
+        self.infer.reset_alignment();
+        Stage::reset_alignment(&mut self.smoother);
+    }
+
     /// Run a whole drive and return every step's estimate.
     pub fn run(&mut self, samples: &[ImuSample]) -> Vec<YawEstimate> {
         let mut out = Vec::with_capacity(samples.len() / 40 + 8);

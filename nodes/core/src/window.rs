@@ -151,11 +151,11 @@ impl MotionConfig {
     pub fn check(&self) -> Result<(), String> {
         for (name, v) in [("gyro_rms_rad_s", self.gyro_rms_rad_s), ("acc_h_std_m_s2", self.acc_h_std_m_s2)] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("motion.{name} = {v} is out of range: a threshold is finite and ≥ 0"));
+                return Err(format!("motion.{name} = {v}: must be a number, 0 or more"));
             }
         }
         if !(0.0..=WINDOW_LEN as f64 / crate::preprocess::OUTPUT_RATE_HZ).contains(&self.lowpass_s) {
-            return Err(format!("motion.lowpass_s = {} is out of range: 0 to 5 s (one window)", self.lowpass_s));
+            return Err(format!("motion.lowpass_s = {}: must be from 0 (off) to 5 s (one window)", self.lowpass_s));
         }
         Ok(())
     }
@@ -276,7 +276,7 @@ mod tests {
     fn motion_check_names_the_bad_value() {
         assert!(MotionConfig::default().check().is_ok());
         let e = MotionConfig { lowpass_s: 6.0, ..MotionConfig::default() }.check().unwrap_err();
-        assert!(e.contains("motion.lowpass_s = 6"), "{e}");
+        assert!(e.contains("motion.lowpass_s = 6: must be from 0 (off) to 5 s"), "{e}");
         let e = MotionConfig { gyro_rms_rad_s: f64::NAN, ..MotionConfig::default() }.check().unwrap_err();
         assert!(e.contains("motion.gyro_rms_rad_s = NaN"), "{e}");
         assert!(MotionConfig { lowpass_s: -1.0, ..MotionConfig::default() }.check().is_err());

@@ -589,18 +589,25 @@ fn remount_across_a_gap_is_followed() {
 /// driving): the classical estimator declares the re-mount, the smoother
 /// restarts, and the estimate ends at the new mounting. With re-mount
 /// detection off, 230 s of the old mounting hold it far away.
-#[test]
-fn remount_about_up_mid_drive_is_detected_and_followed() {
-    use mountnet_core::convention::rotate_samples_with_change;
+/// KITTI 2011_10_03_drive_0027 (471 s of city driving) from `../shared/data`,
+/// or none (with a note) in a checkout without the project's drives beside it.
+fn city_drive_0027() -> Option<mountnet_core::drive::Drive> {
     use mountnet_core::csv_reader::CsvOptions;
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/kitti/2011_10_03_drive_0027_extract.csv");
     if !path.is_file() {
         // The project's drives live beside the clone (../shared/data), as in
-        // `mcap_roundtrip.rs`; a checkout without them cannot run this test.
+        // `mcap_roundtrip.rs`; a checkout without them cannot run these tests.
         eprintln!("note: {} not found, skipped", path.display());
-        return;
+        return None;
     }
-    let s = mountnet_core::mcap_io::read_drive(&path, &CsvOptions::default()).unwrap_or_else(|e| panic!("{e}")).samples;
+    Some(mountnet_core::mcap_io::read_drive(&path, &CsvOptions::default()).unwrap_or_else(|e| panic!("{e}")))
+}
+
+#[test]
+fn remount_about_up_mid_drive_is_detected_and_followed() {
+    use mountnet_core::convention::rotate_samples_with_change;
+    let Some(drive) = city_drive_0027() else { return };
+    let s = drive.samples;
     let t_change = s[0].t_ns + 230_000_000_000;
     let mut g = s.clone();
     assert!(rotate_samples_with_change(&mut g, 0.0, 70.0, t_change));
@@ -626,4 +633,44 @@ fn remount_about_up_mid_drive_is_detected_and_followed() {
     // Without detection only forgetting (120 s memory) lets the old mounting go.
     assert!(back_s < 60.0, "took {back_s:.1} s to get within 8° of the new mounting");
     assert!(back_off_s > back_s + 30.0, "without re-mount detection it took {back_off_s:.1} s, with it {back_s:.1} s");
+}
+
+/// `mountnet eval --reset-at-change`: a change run that resets the alignment
+/// at the change (the user's reset command after re-mounting) forgets the old
+/// mounting at once. On the same drive and re-mount as above, the smoothed
+/// estimate says nothing right after the reset, and it is back within 8° of
+/// the new mounting sooner than re-mount detection gets it there.
+#[test]
+fn a_reset_at_the_change_forgets_the_old_mounting_at_once() {
+    use mountnet_core::eval::{run_drive, summarise_change, time_to_stay_under, Change};
+    let Some(drive) = city_drive_0027() else { return };
+    let run_with = |cfg: &PipelineConfig, reset: bool| {
+        let change = Change { at_s: 230.0, second_deg: 70.0, reset };
+        run_drive(&drive, "kitti", 0.0, 0.0, Some(change), cfg, &mountnet_core::pipeline::make_estimator).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let run = |reset: bool| run_with(&PipelineConfig::default(), reset);
+    let (detected, reset) = (run(false), run(true));
+    // After the reset the kinematic fit waits for 5 s of samples
+    // (`kinematic_min_s`); with the former 1 s it speaks sooner.
+    let mut one_second = PipelineConfig::default();
+    one_second.classical.kinematic_min_s = 1.0;
+    let first_estimate = |r: &mountnet_core::eval::Run| r.steps.iter().find(|s| s.t_s >= 230.0 && s.yaw_deg.is_some()).map(|s| s.t_s - 230.0);
+    let (first_5s, first_1s) = (first_estimate(&reset).expect("an estimate"), first_estimate(&run_with(&one_second, true)).expect("an estimate"));
+    eprintln!("first estimate after the reset: {first_5s:.1} s (kinematic_min_s 5), {first_1s:.1} s (1)");
+    assert!(first_5s >= 4.5 && first_1s < 4.5, "first estimate after the reset: {first_5s:.1} s with 5 s, {first_1s:.1} s with 1 s");
+    let after = |r: &mountnet_core::eval::Run| r.steps.iter().filter(|s| s.t_s >= 230.0).copied().collect::<Vec<_>>();
+    let (after_detected, after_reset) = (after(&detected), after(&reset));
+    // Before the change the two runs are the same.
+    let before = |r: &mountnet_core::eval::Run| r.steps.iter().filter(|s| s.t_s < 229.0).map(|s| s.yaw_deg).collect::<Vec<_>>();
+    assert_eq!(before(&detected), before(&reset));
+    // Right after the reset there is no estimate; detection still shows the old mounting.
+    assert_eq!(after_reset[0].yaw_deg, None, "{:?}", after_reset[0]);
+    assert!(after_detected[0].err().is_some_and(|e| e > 30.0), "{:?}", after_detected[0]);
+    let back = |steps: &[mountnet_core::eval::TraceStep]| time_to_stay_under(steps, 8.0).map(|t| t - 230.0);
+    let (b_reset, b_detected) = (back(&after_reset).expect("the reset run converges"), back(&after_detected).expect("detection converges"));
+    eprintln!("back under 8° after the change: reset {b_reset:.1} s, detection {b_detected:.1} s");
+    assert!(b_reset + 5.0 < b_detected, "reset {b_reset:.1} s, detection {b_detected:.1} s");
+    let s = summarise_change(&[&reset]);
+    assert_eq!(s.runs, 1);
+    assert_eq!(s.within_10s, if b_reset <= 10.0 { 1.0 } else { 0.0 });
 }
