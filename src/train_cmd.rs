@@ -67,6 +67,14 @@ pub struct TrainArgs {
     /// Default model: windows per fused item.
     #[arg(long)]
     pub fused: Option<usize>,
+    /// Default model: samples between item starts in an epoch (40 = 2 s).
+    #[arg(long)]
+    pub item_hop: Option<usize>,
+    /// Train only on items that start within S seconds of the start of a
+    /// continuous segment (the early phase, where the default model's
+    /// network speaks; 0 = anywhere). Validation covers whole drives.
+    #[arg(long)]
+    pub early_s: Option<f32>,
     /// Augmented copies of each training drive.
     #[arg(long)]
     pub augment_copies: Option<usize>,
@@ -132,6 +140,8 @@ pub fn config_of(a: &TrainArgs) -> TrainConfig {
         seed: a.seed,
         patience: a.patience.unwrap_or(d.patience),
         fused: a.fused.unwrap_or(d.fused),
+        item_hop: a.item_hop.unwrap_or(d.item_hop),
+        early_s: a.early_s.unwrap_or(d.early_s),
         gyro_scale: a.gyro_scale.unwrap_or(d.gyro_scale),
         loss: a.loss.unwrap_or(d.loss),
         window_s: a.window_s.unwrap_or(d.window_s),
@@ -152,6 +162,9 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     let cfg = config_of(&a);
     let window = mountnet_model::weights::ModelInfo { window_s: cfg.window_s, ..mountnet_model::weights::ModelInfo::new(cfg.arch) };
     window.check_window().map_err(|e| anyhow::anyhow!("--window-s: {e}"))?;
+    anyhow::ensure!(cfg.early_s.is_finite() && cfg.early_s >= 0.0, "--early-s {}: must be a number of seconds, 0 (anywhere) or more", cfg.early_s);
+    let hop = mountnet_model::dataset::HOP;
+    anyhow::ensure!(cfg.item_hop >= hop && cfg.item_hop % hop == 0, "--item-hop {}: must be a multiple of {hop} samples (0.25 s), at least {hop}", cfg.item_hop);
     let mut files = Vec::new();
     crate::eval_cmd::find_drives(&a.data, &mut files)?;
     anyhow::ensure!(!files.is_empty(), "{}: no .csv or .mcap drive found", a.data.display());

@@ -68,6 +68,12 @@ pub struct TrainConfig {
     pub window_s: f32,
     /// Stop each epoch after this many steps (smoke runs); 0 = no limit.
     pub max_steps: usize,
+    /// Train only on items that start within this many seconds of the start
+    /// of a continuous segment (0 = anywhere). The default model's network
+    /// speaks only until the classical estimator inside it has a confident
+    /// estimate, early in a drive or after a reset; this trains it for that.
+    /// Validation still covers the whole drives.
+    pub early_s: f32,
     /// Augmentation of the training drives.
     pub augment: AugmentConfig,
 }
@@ -88,6 +94,7 @@ impl Default for TrainConfig {
             loss: Loss::Cos,
             window_s: crate::weights::DEFAULT_WINDOW_S,
             max_steps: 0,
+            early_s: 0.0,
             augment: AugmentConfig::default(),
         }
     }
@@ -190,13 +197,14 @@ fn wrap(a: f32) -> f32 {
 }
 
 /// Item starts for an epoch: `(track, segment, start)`; `every_hop` keeps
-/// only starts on the `hop` grid (shifted by `offset`), and every start
-/// keeps `len` samples of history ([`Track::samples_ending`]).
-fn item_starts(tracks: &[Track], every_hop: bool, hop: usize, offset: usize, len: usize) -> Vec<(usize, usize, usize)> {
+/// only starts on the `hop` grid (shifted by `offset`), every start keeps
+/// `len` samples of history ([`Track::samples_ending`]), and with `early`
+/// samples above 0 only starts before that sample of their segment count.
+fn item_starts(tracks: &[Track], every_hop: bool, hop: usize, offset: usize, len: usize, early: usize) -> Vec<(usize, usize, usize)> {
     let mut v = Vec::new();
     for (ti, t) in tracks.iter().enumerate() {
         for (seg, start) in t.starts() {
-            let keep = (!every_hop || (start + offset) % hop == 0) && start + WINDOW_LEN >= len;
+            let keep = (!every_hop || (start + offset) % hop == 0) && start + WINDOW_LEN >= len && (early == 0 || start < early);
             if keep {
                 v.push((ti, seg, start));
             }
@@ -331,7 +339,7 @@ fn von_mises_nll(y: &Tensor, u: &Tensor) -> Result<Tensor, ModelError> {
 pub fn validate(model: &Model, val: &[Track], cfg: &TrainConfig) -> Result<(f64, f64), ModelError> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0f_7a11);
     let hop = if cfg.arch == Arch::Paper { 20 } else { cfg.item_hop };
-    let items: Vec<_> = item_starts(val, true, hop, 0, window_len(cfg));
+    let items: Vec<_> = item_starts(val, true, hop, 0, window_len(cfg), 0);
     let (mut sl, mut se, mut n, mut nb) = (0.0, 0.0, 0usize, 0usize);
     let mut b = Batch::new();
     for chunk in items.chunks(cfg.batch.max(1) * if cfg.arch == Arch::Paper { 4 } else { 1 }) {
@@ -425,7 +433,8 @@ pub fn train(cfg: &TrainConfig, train: &[Track], val: &[Track], ckpt_dir: &Path,
         let t0 = Instant::now();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_mul(1_000_003).wrapping_add(epoch as u64));
         let offset = crate::dataset::HOP * rng.gen_range(0..(cfg.item_hop / crate::dataset::HOP).max(1));
-        let mut items = item_starts(train, cfg.arch == Arch::Equivariant, cfg.item_hop.max(1), offset, window_len(cfg));
+        let early = (cfg.early_s.max(0.0) * 20.0).round() as usize;
+        let mut items = item_starts(train, cfg.arch == Arch::Equivariant, cfg.item_hop.max(1), offset, window_len(cfg), early);
         items.shuffle(&mut rng);
         let bs = cfg.batch.max(1);
         let mut steps = items.len().div_ceil(bs);
@@ -484,4 +493,30 @@ pub fn train(cfg: &TrainConfig, train: &[Track], val: &[Track], ckpt_dir: &Path,
         stopped,
     };
     Ok((model, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A track of two continuous segments, 30 s and 12 s, moving throughout.
+    fn track() -> Track {
+        let seg = |n: usize| vec![[0.0f32; CHANNELS]; n];
+        let moving = |n: usize| vec![true; (n - WINDOW_LEN) / crate::dataset::HOP + 1];
+        Track { name: "t".into(), label: 0.0, weight: 1.0, segments: vec![seg(600), seg(240)], moving: vec![moving(600), moving(240)] }
+    }
+
+    #[test]
+    fn early_items_start_near_the_start_of_each_segment() {
+        let t = [track()];
+        let all = item_starts(&t, true, 40, 0, WINDOW_LEN, 0);
+        assert_eq!(all.iter().filter(|i| i.1 == 0).count(), 13, "starts 0, 40, …, 480 of the 30 s segment");
+        assert_eq!(all.iter().filter(|i| i.1 == 1).count(), 4, "starts 0, 40, 80, 120 of the 12 s segment");
+        // 5 s: starts before sample 100 in every segment.
+        let early = item_starts(&t, true, 40, 0, WINDOW_LEN, 100);
+        assert_eq!(early, vec![(0, 0, 0), (0, 0, 40), (0, 0, 80), (0, 1, 0), (0, 1, 40), (0, 1, 80)]);
+        // Every hop, shifted by the epoch's offset.
+        let shifted = item_starts(&t, true, 40, 20, WINDOW_LEN, 100);
+        assert_eq!(shifted, vec![(0, 0, 20), (0, 0, 60), (0, 1, 20), (0, 1, 60)]);
+    }
 }
