@@ -275,6 +275,9 @@ fn print_report(r: &Report) {
     for (g, s) in &r.by_group {
         print_summary_rows(g, s);
     }
+    // The errors at 5–30 s are over the runs that have an estimate by then.
+    let counts: Vec<String> = r.overall.at.iter().map(|a| format!("{}/{}", a.n, a.of)).collect();
+    println!("runs with an estimate at 5/10/20/30 s: {}", counts.join(" "));
     let c = &r.change;
     println!(
         "mid-drive change ({} runs, ≥30°{}): back under 8° after median {} s ({:.0}% recovered, {:.0}% within 10 s), MAE after change {:.2}°",

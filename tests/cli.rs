@@ -272,6 +272,10 @@ fn eval_writes_table_json_and_plots() {
     let table = String::from_utf8(out.stdout).unwrap();
     assert!(table.contains("MAE") && table.contains("mid-drive change"), "{table}");
     let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("eval.json")).unwrap()).unwrap();
+    // Each error-at-time figure says over how many runs it is taken.
+    let at = &report["overall"]["at"];
+    let counts: Vec<String> = (0..4).map(|i| format!("{}/{}", at[i]["n"], at[i]["of"])).collect();
+    assert!(table.contains(&format!("runs with an estimate at 5/10/20/30 s: {}", counts.join(" "))), "{table}");
     assert_eq!(report["drives"], 2);
     assert_eq!(report["overall"]["runs"], 4);
     assert!(report["overall"]["smoothed"]["mae"].as_f64().unwrap().is_finite());
