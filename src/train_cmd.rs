@@ -73,7 +73,7 @@ pub struct TrainArgs {
     /// Train only on items that start within S seconds of the start of a
     /// continuous segment (the early phase, where the default model's
     /// network speaks; 0 = anywhere). Validation covers whole drives.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub early_s: Option<f32>,
     /// Augmented copies of each training drive.
     #[arg(long)]

@@ -147,3 +147,36 @@ fn training_a_longer_paper_window_records_it_and_bad_windows_fail_clearly() {
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// `--early-s` trains on the items near the start of each segment only: the
+/// report records it, an epoch has fewer items than without it, and a bad
+/// value fails with one line before any data is read.
+#[test]
+fn early_phase_training_takes_fewer_items_and_bad_values_fail_clearly() {
+    let d = tmpdir("train-early");
+    let (data, split) = training_data(&d);
+    let out_w = d.join("early.safetensors").display().to_string();
+    let (data_s, split_s) = (data.display().to_string(), split.display().to_string());
+    let train = |extra: &[&str]| {
+        let mut a = vec!["train", "--data", &data_s, "--out", &out_w, "--split", &split_s, "--epochs", "1", "--augment-copies", "0", "--batch", "4"];
+        a.extend_from_slice(extra);
+        mountnet(&a)
+    };
+    let steps = |extra: &[&str]| {
+        let out = train(extra);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("early.report.json")).unwrap()).unwrap();
+        let c = &report["report"]["config"];
+        (c["early_s"].as_f64().unwrap(), c["item_hop"].as_u64().unwrap(), report["report"]["epochs"][0]["steps"].as_u64().unwrap())
+    };
+    let (early, hop, early_steps) = steps(&["--early-s", "6", "--item-hop", "10"]);
+    let (all, _, all_steps) = steps(&["--item-hop", "10"]);
+    assert_eq!((early, hop, all), (6.0, 10, 0.0));
+    assert!(early_steps > 0 && early_steps < all_steps, "{early_steps} steps with --early-s 6, {all_steps} without");
+    for (extra, says) in [(&["--early-s", "-1"][..], "--early-s -1"), (&["--early-s", "NaN"][..], "--early-s NaN"), (&["--item-hop", "7"][..], "--item-hop 7: must be a multiple of 5")] {
+        let out = train(extra);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && stderr.contains(says) && !stderr.contains("panicked") && stderr.lines().count() == 1, "{extra:?}: {stderr}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
