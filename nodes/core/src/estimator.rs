@@ -100,8 +100,8 @@ pub struct ClassicalConfig {
     /// of moving samples (at least 1 s; default 5 s, one window). The first
     /// window of a drive brings 5 s at once, but after a reset, or when the
     /// drive starts standing still, the statistics grow by one step's 0.5 s
-    /// at a time, and a fit of 1 s is often wrong (see the README, "Reset at
-    /// the change").
+    /// at a time, and a fit of 1 s is often wrong (see the README, "A reset
+    /// at the change").
     pub kinematic_min_s: f64,
     /// Low-pass the samples that enter the turn, straight-axis and
     /// kinematic statistics with a causal moving average of this length,
