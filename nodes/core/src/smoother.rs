@@ -326,6 +326,10 @@ impl Smoother {
     }
 }
 
+/// Axis evidence (its concentration on ψ, 4|z|) below this fraction of the
+/// signed evidence |y| counts as none in [`combine_evidence_signed`].
+pub const FADED_AXIS: f64 = 1e-3;
+
 /// Fuse a signed evidence vector `y` (von Mises natural parameter on ψ) and
 /// an axis evidence vector `z` (on 2ψ), as the classical estimator fuses its
 /// turn and straight-driving statistics: the axis ½·∠z takes its sign from
@@ -339,13 +343,16 @@ pub fn combine_evidence(y: [f64; 2], z: [f64; 2]) -> (f64, f64) {
 
 /// [`combine_evidence`] plus the evidence for the sign: y's component along
 /// the chosen axis (the log-odds of the sign against its opposite is twice
-/// it); |y| when there is no axis evidence.
+/// it); |y| when there is no axis evidence, or when it has faded to less
+/// than [`FADED_AXIS`] of the signed evidence (an estimator that stops
+/// giving axis evidence leaves a decaying sum whose direction would
+/// otherwise still decide the sign).
 pub fn combine_evidence_signed(y: [f64; 2], z: [f64; 2]) -> (f64, f64, f64) {
     let ky = y[0].hypot(y[1]);
     let kz = z[0].hypot(z[1]);
     let psi_y = y[1].atan2(y[0]);
-    if kz <= 0.0 {
-        return (psi_y, ky, ky);
+    if kz <= 0.0 || 4.0 * kz < FADED_AXIS * ky {
+        return (psi_y, ky + 4.0 * kz, ky);
     }
     let mut axis = 0.5 * z[1].atan2(z[0]);
     if wrap_pi(axis - psi_y).abs() > std::f64::consts::FRAC_PI_2 {
@@ -451,6 +458,38 @@ mod tests {
         assert_eq!(a.yaw_rad, b.yaw_rad);
         assert!(a.confidence < 0.6, "evidence-sum confidence {}", a.confidence);
         assert_eq!(b.confidence, 0.97);
+    }
+
+    /// An estimator that gave axis evidence across the true direction, and
+    /// then only signed evidence (as the default model does once it hands
+    /// over to the classical estimate): the faded axis must not keep the
+    /// sign evidence at zero, and with it the estimate unpublished, for ever.
+    #[test]
+    fn a_faded_axis_does_not_hold_back_the_sign_for_ever() {
+        let mut s = Smoother::new(SmootherConfig { mode: SmootherMode::Fusion, memory_s: 5.0, ..SmootherConfig::default() });
+        // 5 s of a strong axis on the 90°/−90° line (2ψ = 180°) with a weak sign.
+        for _ in 0..10 {
+            let mut r = ev(90.0, 0.2);
+            r.axis = [-50.0, 0.0];
+            assert!(s.update(&r).yaw_rad.is_nan(), "no sign yet");
+        }
+        // Then signed evidence at 0° alone, 0.5 a step, for 2 minutes.
+        let mut first = None;
+        for i in 0..240 {
+            let e = s.update(&ev(0.0, 0.5));
+            if first.is_none() && e.yaw_rad.is_finite() {
+                first = Some(i);
+                assert!((e.yaw_rad as f64).to_degrees().abs() < 1.0, "{e:?}");
+            }
+        }
+        // The axis sum (about 330) fades by e^-0.1 a step; |y| settles near
+        // 5, so the axis counts as faded after about 125 steps.
+        let first = first.expect("an estimate within 2 minutes of signed evidence");
+        assert!(first > 100, "published after {first} steps, while the axis was still strong");
+        let (_, _, sign) = combine_evidence_signed([5.0, 0.0], [-1e-6, 0.0]);
+        assert_eq!(sign, 5.0);
+        let (_, _, sign) = combine_evidence_signed([5.0, 0.0], [-5.0, 0.0]);
+        assert!(sign.abs() < 1e-9, "a strong axis across y gives no sign evidence: {sign}");
     }
 
     #[test]
