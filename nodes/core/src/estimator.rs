@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::convention::wrap_pi;
 use crate::preprocess::OUTPUT_RATE_HZ;
-use crate::window::{Window, WINDOW_LEN};
+use crate::window::{moving_average, Window, WINDOW_LEN};
 
 /// What an estimator says after one window.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -644,27 +644,7 @@ fn box_mean<const N: usize>(ring: &[[f64; 3]; N], end: usize, len: usize) -> [f6
 /// `length_s` seconds (shorter where the window has fewer samples before
 /// them), written to `out`.
 fn lowpass<'a>(w: &Window, length_s: f64, out: &'a mut [[f32; 6]; WINDOW_LEN]) -> &'a [[f32; 6]] {
-    let len = lowpass_len(length_s);
-    let first = WINDOW_LEN - w.new_samples;
-    let mut sum = [0.0f64; 6];
-    for i in first.saturating_sub(len)..first {
-        for (s, v) in sum.iter_mut().zip(w.data[i]) {
-            *s += v as f64;
-        }
-    }
-    for (k, i) in (first..WINDOW_LEN).enumerate() {
-        for (s, v) in sum.iter_mut().zip(w.data[i]) {
-            *s += v as f64;
-        }
-        if i >= len {
-            for (s, v) in sum.iter_mut().zip(w.data[i - len]) {
-                *s -= v as f64;
-            }
-        }
-        let n = (i + 1).min(len) as f64;
-        out[k] = sum.map(|s| (s / n) as f32);
-    }
-    &out[..w.new_samples]
+    moving_average(&w.data, lowpass_len(length_s), WINDOW_LEN - w.new_samples, out)
 }
 
 /// The classical estimator.

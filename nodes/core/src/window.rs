@@ -112,6 +112,34 @@ impl Windower {
     }
 }
 
+/// A causal moving average of `len` samples over `data`, for the samples
+/// from `from` on, written to `out` (which it returns, trimmed): sample `i`
+/// becomes the mean of `data[i + 1 − len ..= i]`, or of `data[..= i]` where
+/// fewer samples come before it. Allocation-free: one running sum.
+pub fn moving_average<'a>(data: &[[f32; CHANNELS]; WINDOW_LEN], len: usize, from: usize, out: &'a mut [[f32; CHANNELS]; WINDOW_LEN]) -> &'a [[f32; CHANNELS]] {
+    let len = len.clamp(1, WINDOW_LEN);
+    let from = from.min(WINDOW_LEN);
+    let mut sum = [0.0f64; CHANNELS];
+    for s in &data[from.saturating_sub(len)..from] {
+        for (a, v) in sum.iter_mut().zip(s) {
+            *a += *v as f64;
+        }
+    }
+    for (k, i) in (from..WINDOW_LEN).enumerate() {
+        for (a, v) in sum.iter_mut().zip(data[i]) {
+            *a += v as f64;
+        }
+        if i >= len {
+            for (a, v) in sum.iter_mut().zip(data[i - len]) {
+                *a -= v as f64;
+            }
+        }
+        let n = (i + 1).min(len) as f64;
+        out[k] = sum.map(|a| (a / n) as f32);
+    }
+    &out[..WINDOW_LEN - from]
+}
+
 /// Motion statistics of a window, used to tell stationary from moving.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Motion {
@@ -164,51 +192,34 @@ impl MotionConfig {
 impl Motion {
     /// Compute the statistics of a window.
     pub fn of(w: &Window) -> Motion {
-        let n = WINDOW_LEN as f64;
+        Motion::of_samples(&w.data)
+    }
+
+    /// The statistics of the window's `len`-sample moving average
+    /// ([`moving_average`]; only the averages that lie wholly inside the
+    /// window). Vehicle dynamics are below 1 Hz; an idling engine shakes at
+    /// several Hz, which a 0.5 s average mostly removes. `len` 0 or 1 is
+    /// [`Motion::of`].
+    pub fn of_lowpassed(w: &Window, len: usize) -> Motion {
+        if len <= 1 {
+            return Motion::of(w);
+        }
+        let len = len.min(WINDOW_LEN);
+        let mut out = [[0.0f32; CHANNELS]; WINDOW_LEN];
+        Motion::of_samples(moving_average(&w.data, len, len - 1, &mut out))
+    }
+
+    /// The statistics of a run of samples.
+    fn of_samples(data: &[[f32; CHANNELS]]) -> Motion {
+        let n = data.len().max(1) as f64;
         let (mut g2, mut sx, mut sy, mut sxx, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for s in &w.data {
+        for s in data {
             g2 += (s[3] * s[3] + s[4] * s[4] + s[5] * s[5]) as f64;
             let (x, y) = (s[0] as f64, s[1] as f64);
             sx += x;
             sy += y;
             sxx += x * x;
             syy += y * y;
-        }
-        let var = (sxx / n - (sx / n).powi(2)) + (syy / n - (sy / n).powi(2));
-        Motion { gyro_rms: (g2 / n).sqrt(), acc_h_std: var.max(0.0).sqrt() }
-    }
-
-    /// The statistics of the window's `len`-sample moving average (the
-    /// averages that lie wholly inside the window). Vehicle dynamics are
-    /// below 1 Hz; an idling engine shakes at several Hz, which a 0.5 s
-    /// average mostly removes. `len` 0 or 1 is [`Motion::of`].
-    pub fn of_lowpassed(w: &Window, len: usize) -> Motion {
-        if len <= 1 {
-            return Motion::of(w);
-        }
-        let len = len.min(WINDOW_LEN);
-        let mut run = [0.0f64; 5];
-        let (mut g2, mut sx, mut sy, mut sxx, mut syy, mut n) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for (i, s) in w.data.iter().enumerate() {
-            for (r, v) in run.iter_mut().zip([s[0], s[1], s[3], s[4], s[5]]) {
-                *r += v as f64;
-            }
-            if i >= len {
-                let old = &w.data[i - len];
-                for (r, v) in run.iter_mut().zip([old[0], old[1], old[3], old[4], old[5]]) {
-                    *r -= v as f64;
-                }
-            }
-            if i + 1 >= len {
-                let k = 1.0 / len as f64;
-                let [x, y, gx, gy, gz] = run.map(|r| r * k);
-                g2 += gx * gx + gy * gy + gz * gz;
-                sx += x;
-                sy += y;
-                sxx += x * x;
-                syy += y * y;
-                n += 1.0;
-            }
         }
         let var = (sxx / n - (sx / n).powi(2)) + (syy / n - (sy / n).powi(2));
         Motion { gyro_rms: (g2 / n).sqrt(), acc_h_std: var.max(0.0).sqrt() }

@@ -433,7 +433,7 @@ pub fn train(cfg: &TrainConfig, train: &[Track], val: &[Track], ckpt_dir: &Path,
         let t0 = Instant::now();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_mul(1_000_003).wrapping_add(epoch as u64));
         let offset = crate::dataset::HOP * rng.gen_range(0..(cfg.item_hop / crate::dataset::HOP).max(1));
-        let early = (cfg.early_s.max(0.0) * 20.0).round() as usize;
+        let early = (cfg.early_s.max(0.0) as f64 * mountnet_core::preprocess::OUTPUT_RATE_HZ).round() as usize;
         let mut items = item_starts(train, cfg.arch == Arch::Equivariant, cfg.item_hop.max(1), offset, window_len(cfg), early);
         items.shuffle(&mut rng);
         let bs = cfg.batch.max(1);
