@@ -85,6 +85,15 @@ fn training_data(d: &std::path::Path) -> (PathBuf, PathBuf) {
     (data, split)
 }
 
+/// `mountnet train` for one epoch of 4-item batches on `training_data`'s
+/// drives, writing `out`, plus `extra` arguments.
+fn train_one_epoch(data: &std::path::Path, split: &std::path::Path, out: &str, extra: &[&str]) -> std::process::Output {
+    let (data, split) = (data.display().to_string(), split.display().to_string());
+    let mut a = vec!["train", "--data", &data, "--out", out, "--split", &split, "--epochs", "1", "--augment-copies", "0", "--batch", "4"];
+    a.extend_from_slice(extra);
+    mountnet(&a)
+}
+
 /// `mountnet train` for a few steps on the bundled drives writes weights,
 /// a JSON report and a PNG, resumes from its checkpoint, and `estimate
 /// --weights` runs what it wrote.
@@ -132,16 +141,15 @@ fn training_a_longer_paper_window_records_it_and_bad_windows_fail_clearly() {
     let d = tmpdir("train-long");
     let (data, split) = training_data(&d);
     let out_w = d.join("long.safetensors").display().to_string();
-    let (data_s, split_s) = (data.display().to_string(), split.display().to_string());
-    let args = |model: &'static str, window: &'static str| vec!["train", "--data", &data_s, "--out", &out_w, "--split", &split_s, "--model", model, "--window-s", window, "--epochs", "1", "--max-steps", "2", "--augment-copies", "0", "--batch", "4"];
-    let out = mountnet(&args("paper", "10"));
+    let train = |model: &str, window: &str| train_one_epoch(&data, &split, &out_w, &["--model", model, "--window-s", window, "--max-steps", "2"]);
+    let out = train("paper", "10");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("long.report.json")).unwrap()).unwrap();
     assert_eq!(report["report"]["config"]["window_s"], 10.0);
     let y = final_yaw(&["estimate", &recording("kitti_2011_10_03_drive_0047.mcap"), "--estimator", "mountnet", "--model", "paper", "--weights", &out_w, "--json"]);
     assert!(y.is_finite());
     for (model, window, says) in [("default", "10", "equivariant model runs on 5 s windows only"), ("paper", "7.3", "multiple of 0.5 s"), ("paper", "90", "multiple of 0.5 s")] {
-        let out = mountnet(&args(model, window));
+        let out = train(model, window);
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && stderr.contains("--window-s") && stderr.contains(says) && !stderr.contains("panicked"), "{model} {window}: {stderr}");
     }
@@ -156,12 +164,7 @@ fn early_phase_training_takes_fewer_items_and_bad_values_fail_clearly() {
     let d = tmpdir("train-early");
     let (data, split) = training_data(&d);
     let out_w = d.join("early.safetensors").display().to_string();
-    let (data_s, split_s) = (data.display().to_string(), split.display().to_string());
-    let train = |extra: &[&str]| {
-        let mut a = vec!["train", "--data", &data_s, "--out", &out_w, "--split", &split_s, "--epochs", "1", "--augment-copies", "0", "--batch", "4"];
-        a.extend_from_slice(extra);
-        mountnet(&a)
-    };
+    let train = |extra: &[&str]| train_one_epoch(&data, &split, &out_w, extra);
     let steps = |extra: &[&str]| {
         let out = train(extra);
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
