@@ -32,6 +32,16 @@ fn run_to_end_with(drive: &str, speed: f64, extra: &str) -> (Vec<u8>, String) {
     (out.stdout, err)
 }
 
+/// The processes, run with `extra` appended to the pipeline file, equal
+/// `mountnet estimate FLAGS` on `drive`, and differ from `mountnet estimate
+/// BASELINE` (so `extra`, named `what` in the messages, changed something).
+fn assert_pipeline_config_reaches_the_nodes(drive: &str, extra: &str, flags: &[&str], baseline: &[&str], what: &str) {
+    let (live, log) = run_to_end_with(drive, 0.0, extra);
+    let offline = estimate_with(drive, flags);
+    assert!(live == offline, "{drive}: the process pipeline with {what} differs from `mountnet estimate {}`\n{log}", flags.join(" "));
+    assert!(live != estimate_with(drive, baseline), "{drive}: {what} changed nothing");
+}
+
 fn estimate(drive: &str) -> Vec<u8> {
     estimate_with(drive, &[])
 }
@@ -75,11 +85,8 @@ fn process_pipeline_equals_in_process_estimate_with_mountnet() {
 #[test]
 fn process_pipeline_equals_in_process_estimate_with_classical_params() {
     let _lock = pipeline_lock();
-    let drive = DRIVES[0];
-    let (live, log) = run_to_end_with(drive, 0.0, "\n[params.classical]\nvertical_correlation_steps = 16.0\nvertical_min_vote = 4.0\n");
-    let offline = estimate_with(drive, &["--vertical-correlation-steps", "16", "--vertical-min-vote", "4"]);
-    assert!(live == offline, "{drive}: the process pipeline with [params.classical] differs from `mountnet estimate` with the same flags\n{log}");
-    assert!(live != estimate(drive), "{drive}: the [params.classical] keys changed nothing");
+    let extra = "\n[params.classical]\nvertical_correlation_steps = 16.0\nvertical_min_vote = 4.0\n";
+    assert_pipeline_config_reaches_the_nodes(DRIVES[0], extra, &["--vertical-correlation-steps", "16", "--vertical-min-vote", "4"], &[], "the [params.classical] keys");
 }
 
 /// `[params.mountnet]` reaches the infer node: without the handover to the
@@ -88,11 +95,8 @@ fn process_pipeline_equals_in_process_estimate_with_classical_params() {
 #[test]
 fn process_pipeline_equals_in_process_estimate_with_mountnet_params() {
     let _lock = pipeline_lock();
-    let drive = DRIVES[0];
-    let (live, log) = run_to_end_with(drive, 0.0, "\n[params]\nestimator = \"mountnet\"\n[params.mountnet]\nclassical_handover = false\n");
-    let offline = estimate_with(drive, &["--estimator", "mountnet", "--classical-handover", "false"]);
-    assert!(live == offline, "{drive}: the process pipeline with [params.mountnet] differs from `mountnet estimate` with the same flag\n{log}");
-    assert!(live != estimate_with(drive, &["--estimator", "mountnet"]), "{drive}: the [params.mountnet] key changed nothing");
+    let extra = "\n[params]\nestimator = \"mountnet\"\n[params.mountnet]\nclassical_handover = false\n";
+    assert_pipeline_config_reaches_the_nodes(DRIVES[0], extra, &["--estimator", "mountnet", "--classical-handover", "false"], &["--estimator", "mountnet"], "the [params.mountnet] key");
 }
 
 /// A `[model] weights` file reaches the infer node: the processes running
@@ -101,12 +105,9 @@ fn process_pipeline_equals_in_process_estimate_with_mountnet_params() {
 #[test]
 fn process_pipeline_runs_the_weights_file_of_the_pipeline_file() {
     let _lock = pipeline_lock();
-    let drive = DRIVES[0];
     let w = root().join("models/mountnet-paper-20s.safetensors");
-    let (live, log) = run_to_end_with(drive, 0.0, &format!("\n[params]\nestimator = \"mountnet\"\nmodel = \"paper\"\n[model]\nweights = \"{}\"\n", w.display()));
-    let offline = estimate_with(drive, &["--weights", w.to_str().unwrap()]);
-    assert!(live == offline, "{drive}: the process pipeline with [model] weights differs from `mountnet estimate --weights`\n{log}");
-    assert!(live != estimate_with(drive, &["--estimator", "mountnet", "--model", "paper"]), "{drive}: the [model] weights changed nothing");
+    let extra = format!("\n[params]\nestimator = \"mountnet\"\nmodel = \"paper\"\n[model]\nweights = \"{}\"\n", w.display());
+    assert_pipeline_config_reaches_the_nodes(DRIVES[0], &extra, &["--weights", w.to_str().unwrap()], &["--estimator", "mountnet", "--model", "paper"], "the [model] weights");
 }
 
 /// Golden files: `recordings/<drive>.golden.jsonl`, made by `scripts/regen-golden.sh`.
