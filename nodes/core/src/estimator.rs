@@ -53,7 +53,8 @@ pub struct ClassicalConfig {
     pub confidence_sigma_deg: f64,
     /// No estimate until the turn evidence alone is better than this 1-σ, degrees.
     pub min_turn_sigma_deg: f64,
-    /// Memory of the short-term statistics used to detect a re-mount, seconds of driving.
+    /// Memory of the short-term statistics used to detect a re-mount, seconds
+    /// of driving (0 turns this detector off).
     pub change_memory_s: f64,
     /// A re-mount is declared when the short-term estimate differs from the
     /// long-term one by more than this, degrees, and by `change_sigmas` σ
@@ -63,6 +64,24 @@ pub struct ClassicalConfig {
     pub change_sigmas: f64,
     /// ... for this many consecutive steps.
     pub change_steps: u32,
+    /// Re-mount detection from restarted statistics: a fresh set of
+    /// statistics starts every this many seconds of driving (0 = off) and
+    /// accumulates with the long memory, as after a reset. Each is compared
+    /// with the long-term estimate like the short-term one (`change_deg`,
+    /// with its own `change_restart_sigmas` and `change_restart_steps`); the
+    /// one that disagrees replaces the long-term statistics. A set started
+    /// after the re-mount holds no sample of the old mounting, which the
+    /// short-term statistics' memory always does.
+    pub change_restart_s: f64,
+    /// ... and this many are kept (1 to [`MAX_RESTARTS`]), so that the oldest
+    /// began `change_restart_s × change_restarts` seconds of driving ago.
+    pub change_restarts: u32,
+    /// `change_sigmas` for the restarted statistics. A young set's σ is
+    /// too small (the first estimates of a drive are often tens of degrees
+    /// off at a σ of a few), so it needs more σ to count.
+    pub change_restart_sigmas: f64,
+    /// `change_steps` for the restarted statistics.
+    pub change_restart_steps: u32,
     /// Vertical-curvature evidence: the band-pass applied to a_z and the
     /// horizontal rates before they are correlated, length of the high-pass
     /// box, seconds (at most 12.8).
@@ -123,6 +142,9 @@ pub struct ClassicalConfig {
     pub turns_alone_min_turning_s: f64,
 }
 
+/// Most restarted statistics of [`ClassicalConfig::change_restarts`].
+pub const MAX_RESTARTS: usize = 8;
+
 /// Samples in the moving average of [`ClassicalConfig::lowpass_s`].
 fn lowpass_len(length_s: f64) -> usize {
     ((length_s * OUTPUT_RATE_HZ).round() as usize).clamp(1, WINDOW_LEN)
@@ -133,8 +155,11 @@ impl ClassicalConfig {
     /// its value and what it must be.
     pub fn check(&self) -> Result<(), String> {
         let positive =
-            [("memory_s", self.memory_s), ("change_memory_s", self.change_memory_s), ("correlation_samples", self.correlation_samples), ("kinematic_segment_s", self.kinematic_segment_s), ("confidence_sigma_deg", self.confidence_sigma_deg)];
+            [("memory_s", self.memory_s), ("correlation_samples", self.correlation_samples), ("kinematic_segment_s", self.kinematic_segment_s), ("confidence_sigma_deg", self.confidence_sigma_deg)];
         let non_negative = [
+            ("change_memory_s", self.change_memory_s),
+            ("change_restart_s", self.change_restart_s),
+            ("change_restart_sigmas", self.change_restart_sigmas),
             ("straight_rad_s", self.straight_rad_s),
             ("min_turn_sigma_deg", self.min_turn_sigma_deg),
             ("change_deg", self.change_deg),
@@ -158,6 +183,9 @@ impl ClassicalConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("classical.{key} = {v}: must be a number, 0 or more"));
             }
+        }
+        if !(1..=MAX_RESTARTS as u32).contains(&self.change_restarts) {
+            return Err(format!("classical.change_restarts = {}: must be from 1 to {MAX_RESTARTS}", self.change_restarts));
         }
         if !(self.lowpass_s.is_finite() && (0.0..=WINDOW_LEN as f64 / OUTPUT_RATE_HZ).contains(&self.lowpass_s)) {
             return Err(format!("classical.lowpass_s = {}: must be from 0 (off) to {} s (one window)", self.lowpass_s, WINDOW_LEN as f64 / OUTPUT_RATE_HZ));
@@ -195,6 +223,10 @@ impl Default for ClassicalConfig {
             change_deg: 20.0,
             change_sigmas: 4.0,
             change_steps: 12,
+            change_restart_s: 0.0,
+            change_restarts: 6,
+            change_restart_sigmas: 10.0,
+            change_restart_steps: 6,
             vertical_highpass_s: 10.0,
             vertical_lowpass_s: 0.5,
             vertical_correlation_steps: 0.0,
@@ -666,30 +698,81 @@ fn lowpass<'a>(w: &Window, length_s: f64, out: &'a mut [[f32; 6]; WINDOW_LEN]) -
 ///   out of the sums.
 /// - All are accumulated over time with exponential forgetting and fused
 ///   with weights from their approximate angular variances.
-/// - Re-mount: a second set of statistics with a short memory runs alongside;
-///   when it disagrees with the long-term estimate by more than
-///   `change_deg` (and `change_sigmas` σ) for `change_steps` steps, the
-///   long-term statistics are replaced by the short-term ones, and the
-///   output says so ([`Evidence::remount`]) so that the smoother restarts.
+/// - Re-mount: candidate statistics run alongside, a set with a short
+///   memory ([`ClassicalConfig::change_memory_s`]) and sets restarted every
+///   few seconds ([`ClassicalConfig::change_restart_s`]). When one disagrees
+///   with the long-term estimate by more than `change_deg` (and
+///   `change_sigmas` σ) for `change_steps` steps, it replaces the long-term
+///   statistics, and the output says so ([`Evidence::remount`]) so that the
+///   smoother restarts.
 #[derive(Clone, Debug)]
 pub struct Classical {
     cfg: ClassicalConfig,
     long: Stats,
-    short: Stats,
+    short: Candidate,
+    /// The restarted candidates, a ring: `next` is the oldest, restarted next.
+    restarts: [Candidate; MAX_RESTARTS],
+    next: usize,
+    /// Seconds of driving since the last restart.
+    since_restart_s: f64,
     band: BandPass,
     band_out: [[f64; 3]; WINDOW_LEN],
     /// The fresh samples after the low-pass ([`ClassicalConfig::lowpass_s`]).
     lowpassed: [[f32; 6]; WINDOW_LEN],
-    disagree: u32,
     changes: u32,
     /// Data segment of the last moving window.
     segment: Option<u32>,
 }
 
+/// Statistics that may replace the long-term ones at a re-mount.
+#[derive(Clone, Debug, Default)]
+struct Candidate {
+    stats: Stats,
+    /// Whether it runs (a restarted slot before its first start does not).
+    active: bool,
+    /// Consecutive steps it has disagreed with the long-term estimate.
+    disagree: u32,
+}
+
+impl Candidate {
+    /// Count one step of disagreement with the long-term estimate `(pl, vl)`
+    /// (the test of [`ClassicalConfig::change_deg`]); true once it has
+    /// disagreed for `change_steps` steps.
+    fn disagrees(&mut self, long: Option<(f64, f64)>, cfg: &ClassicalConfig, sigmas: f64, steps: u32) -> bool {
+        let (Some((pl, vl)), Some((ps, vs, vote))) = (long.filter(|_| self.active), self.active.then(|| self.stats.estimate_with_vote(cfg)).flatten()) else {
+            self.disagree = 0;
+            return false;
+        };
+        let d = wrap_pi(ps - pl).abs();
+        let thr = cfg.change_deg.to_radians().max(sigmas * (vl.sqrt() + vs.sqrt()));
+        // The σ of a voted axis does not cover its sign: a candidate whose
+        // sign is barely voted cannot declare a re-mount.
+        if d > thr && vote >= sigmas {
+            self.disagree += 1;
+        } else {
+            self.disagree = 0;
+        }
+        self.disagree >= steps
+    }
+}
+
 impl Classical {
     /// A fresh estimator.
     pub fn new(cfg: ClassicalConfig) -> Self {
-        Classical { cfg, long: Stats::default(), short: Stats::default(), band: BandPass::default(), band_out: [[0.0; 3]; WINDOW_LEN], lowpassed: [[0.0; 6]; WINDOW_LEN], disagree: 0, changes: 0, segment: None }
+        let short = Candidate { active: cfg.change_memory_s > 0.0, ..Candidate::default() };
+        Classical {
+            cfg,
+            long: Stats::default(),
+            short,
+            restarts: Default::default(),
+            next: 0,
+            since_restart_s: f64::INFINITY,
+            band: BandPass::default(),
+            band_out: [[0.0; 3]; WINDOW_LEN],
+            lowpassed: [[0.0; 6]; WINDOW_LEN],
+            changes: 0,
+            segment: None,
+        }
     }
 
     /// The fused long-term estimate: angle and variance (rad²).
@@ -702,29 +785,49 @@ impl Classical {
         self.changes
     }
 
-    /// Compare the short-term with the long-term estimate; true when a
-    /// re-mount is declared (and the long-term statistics restarted).
-    fn check_change(&mut self) -> bool {
-        let (Some((pl, vl)), Some((ps, vs, vote))) = (self.long.estimate(&self.cfg), self.short.estimate_with_vote(&self.cfg)) else {
-            self.disagree = 0;
-            return false;
-        };
-        let d = wrap_pi(ps - pl).abs();
-        let thr = self.cfg.change_deg.to_radians().max(self.cfg.change_sigmas * (vl.sqrt() + vs.sqrt()));
-        // The σ of a voted axis does not cover its sign: a short-term
-        // estimate whose sign is barely voted cannot declare a re-mount.
-        if d > thr && vote >= self.cfg.change_sigmas {
-            self.disagree += 1;
-            if self.disagree >= self.cfg.change_steps {
-                self.long = self.short.clone();
-                self.disagree = 0;
-                self.changes += 1;
-                return true;
-            }
-        } else {
-            self.disagree = 0;
+    /// The restarted candidates in use, youngest first.
+    fn restarts_youngest_first(&mut self) -> impl Iterator<Item = &mut Candidate> {
+        let k = self.cfg.change_restarts as usize;
+        let (older, younger) = self.restarts[..k].split_at_mut(self.next);
+        older.iter_mut().rev().chain(younger.iter_mut().rev())
+    }
+
+    /// Restart the oldest candidate every `change_restart_s` of driving.
+    fn schedule_restart(&mut self, driven_s: f64) {
+        if self.cfg.change_restart_s <= 0.0 {
+            return;
         }
-        false
+        self.since_restart_s += driven_s;
+        if self.since_restart_s >= self.cfg.change_restart_s {
+            self.restarts[self.next] = Candidate { active: true, ..Candidate::default() };
+            self.next = (self.next + 1) % self.cfg.change_restarts as usize;
+            self.since_restart_s = 0.0;
+        }
+    }
+
+    /// Compare every candidate with the long-term estimate; true when a
+    /// re-mount is declared (and the long-term statistics replaced). Every
+    /// candidate counts its disagreement; the short-term one wins a tie,
+    /// then the youngest restarted one, which holds the fewest samples
+    /// from before the re-mount.
+    fn check_change(&mut self) -> bool {
+        let (long, cfg) = (self.long.estimate(&self.cfg), self.cfg);
+        let mut winner = self.short.disagrees(long, &cfg, cfg.change_sigmas, cfg.change_steps).then(|| self.short.stats.clone());
+        for c in self.restarts_youngest_first() {
+            if c.disagrees(long, &cfg, cfg.change_restart_sigmas, cfg.change_restart_steps) && winner.is_none() {
+                winner = Some(c.stats.clone());
+            }
+        }
+        let Some(stats) = winner else { return false };
+        self.long = stats;
+        self.short.disagree = 0;
+        // The restarted sets began from the old mounting's estimate's
+        // point of view; they start again on the schedule.
+        self.restarts = Default::default();
+        self.next = 0;
+        self.since_restart_s = f64::INFINITY;
+        self.changes += 1;
+        true
     }
 }
 
@@ -738,17 +841,27 @@ impl Estimator for Classical {
         let n = if self.cfg.vertical_correlation_steps > 0.0 { self.band.run(window, &self.cfg, &mut self.band_out) } else { 0 };
         let mut remount = false;
         if moving {
+            self.schedule_restart(window.fresh().len() as f64 / OUTPUT_RATE_HZ);
             let fresh = if self.cfg.lowpass_s > 0.0 { lowpass(window, self.cfg.lowpass_s, &mut self.lowpassed) } else { window.fresh() };
             let band = &self.band_out[..n];
             let seg = (self.cfg.method != ClassicalMethod::Turns).then(|| (self.cfg.kinematic_segment_s * OUTPUT_RATE_HZ).round() as usize);
-            if self.segment != Some(window.segment) {
-                // A gap in the data: the integrated speed starts again.
-                self.long.kin.close();
-                self.short.kin.close();
-                self.segment = Some(window.segment);
+            let gap = self.segment != Some(window.segment);
+            // A gap in the data: the integrated speed starts again.
+            self.segment = Some(window.segment);
+            let cfg = self.cfg;
+            let add = |s: &mut Stats, memory_s: f64| {
+                if gap {
+                    s.kin.close();
+                }
+                s.add(fresh, band, memory_s, cfg.straight_rad_s, seg, cfg.kinematic_bias);
+            };
+            add(&mut self.long, cfg.memory_s);
+            if self.short.active {
+                add(&mut self.short.stats, cfg.change_memory_s);
             }
-            self.long.add(fresh, band, self.cfg.memory_s, self.cfg.straight_rad_s, seg, self.cfg.kinematic_bias);
-            self.short.add(fresh, band, self.cfg.change_memory_s, self.cfg.straight_rad_s, seg, self.cfg.kinematic_bias);
+            for c in self.restarts.iter_mut().filter(|c| c.active) {
+                add(&mut c.stats, cfg.memory_s);
+            }
             remount = self.check_change();
         }
         match self.estimate() {
@@ -779,6 +892,11 @@ mod tests {
         assert!(bad(ClassicalConfig { lowpass_s: 6.0, ..Default::default() }).contains("from 0 (off) to 5 s"));
         assert!(bad(ClassicalConfig { min_turning_s: f64::NAN, ..Default::default() }).starts_with("classical.min_turning_s = NaN"));
         assert!(bad(ClassicalConfig { memory_s: 0.0, ..Default::default() }).starts_with("classical.memory_s = 0: must be a number above 0"));
+        assert!(bad(ClassicalConfig { change_restarts: 0, ..Default::default() }).starts_with("classical.change_restarts = 0: must be from 1 to 8"));
+        assert!(bad(ClassicalConfig { change_restarts: 9, ..Default::default() }).starts_with("classical.change_restarts = 9"));
+        assert!(bad(ClassicalConfig { change_restart_s: -1.0, ..Default::default() }).starts_with("classical.change_restart_s = -1"));
+        // 0 turns either detector off.
+        assert_eq!(ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..Default::default() }.check(), Ok(()));
     }
 
     #[test]

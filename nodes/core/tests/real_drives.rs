@@ -584,11 +584,6 @@ fn remount_across_a_gap_is_followed() {
     assert!(diff_deg(yaw, base_yaw).abs() < 10.0, "a roll re-mount moved the yaw to {yaw}° from {base_yaw}°");
 }
 
-/// A box turned about up mid-drive (no gap, no tilt change) on a long real
-/// drive of `../shared/data` (KITTI 2011_10_03_drive_0027, 471 s, city
-/// driving): the classical estimator declares the re-mount, the smoother
-/// restarts, and the estimate ends at the new mounting. With re-mount
-/// detection off, 230 s of the old mounting hold it far away.
 /// KITTI 2011_10_03_drive_0027 (471 s of city driving) from `../shared/data`,
 /// or none (with a note) in a checkout without the project's drives beside it.
 fn city_drive_0027() -> Option<mountnet_core::drive::Drive> {
@@ -603,27 +598,36 @@ fn city_drive_0027() -> Option<mountnet_core::drive::Drive> {
     Some(mountnet_core::mcap_io::read_drive(&path, &CsvOptions::default()).unwrap_or_else(|e| panic!("{e}")))
 }
 
-#[test]
-fn remount_about_up_mid_drive_is_detected_and_followed() {
+/// KITTI 0027 turned about up by +70° at 230 s (no gap, no tilt change), and
+/// a runner that gives, for a pipeline configuration, the final error from
+/// the new mounting and how long after the change the estimate got within 8°
+/// of it and stayed, degrees and seconds.
+fn remount_0027() -> Option<impl Fn(&PipelineConfig) -> (f64, f64)> {
     use mountnet_core::convention::rotate_samples_with_change;
-    let Some(drive) = city_drive_0027() else { return };
-    let s = drive.samples;
+    let s = city_drive_0027()?.samples;
     let t_change = s[0].t_ns + 230_000_000_000;
     let mut g = s.clone();
     assert!(rotate_samples_with_change(&mut g, 0.0, 70.0, t_change));
-    let run_with = |cfg: &PipelineConfig| Pipeline::new(cfg).expect("pipeline").run(&g);
-    let base_yaw = final_yaw(&s, "as is");
     // Truth after the change: the as-is estimate (mounting 0 plus its own
     // error) turned by the +70° re-mount, per the convention.
-    let truth = base_yaw + 70.0;
-    // The final error, and how long after the change the estimate got within 8° and stayed.
-    let follow = |cfg: &PipelineConfig| {
-        let est = run_with(cfg);
+    let truth = final_yaw(&s, "as is") + 70.0;
+    Some(move |cfg: &PipelineConfig| {
+        let est = Pipeline::new(cfg).expect("pipeline").run(&g);
         let err = diff_deg(final_yaw_deg(&est).expect("an estimate"), truth).abs();
         let off = |e: &YawEstimate| !(e.yaw_rad.is_finite() && diff_deg((e.yaw_rad as f64).to_degrees(), truth).abs() < 8.0);
         let last_off = est.iter().rposition(off).expect("wrong before the change");
         (err, (est[last_off].t_ns.saturating_sub(t_change)) as f64 * 1e-9)
-    };
+    })
+}
+
+/// A box turned about up mid-drive (no gap, no tilt change) on a long real
+/// drive of `../shared/data` (KITTI 2011_10_03_drive_0027, 471 s, city
+/// driving): the classical estimator declares the re-mount, the smoother
+/// restarts, and the estimate ends at the new mounting. With re-mount
+/// detection off, 230 s of the old mounting hold it far away.
+#[test]
+fn remount_about_up_mid_drive_is_detected_and_followed() {
+    let Some(follow) = remount_0027() else { return };
     let (err, back_s) = follow(&PipelineConfig::default());
     let mut off = PipelineConfig::default();
     off.classical.change_deg = 180.0;
@@ -633,6 +637,32 @@ fn remount_about_up_mid_drive_is_detected_and_followed() {
     // Without detection only forgetting (120 s memory) lets the old mounting go.
     assert!(back_s < 60.0, "took {back_s:.1} s to get within 8° of the new mounting");
     assert!(back_off_s > back_s + 30.0, "without re-mount detection it took {back_off_s:.1} s, with it {back_s:.1} s");
+}
+
+/// The faster re-mount detectors (off by default; see the README, "Faster
+/// re-mount detection"): on the same re-mount, statistics restarted every
+/// 5 s alone (the short-term detector off) declare it, and the estimate is
+/// back within 8° sooner than with the default detector; with the 5 s
+/// short-term detector as well, sooner still or as soon.
+#[test]
+fn restarted_statistics_detect_the_remount_sooner() {
+    let Some(follow) = remount_0027() else { return };
+    let (_, back_default) = follow(&PipelineConfig::default());
+    let mut restarts = PipelineConfig::default();
+    (restarts.classical.change_memory_s, restarts.classical.change_restart_s) = (0.0, 5.0);
+    let (err_restarts, back_restarts) = follow(&restarts);
+    let mut fast = restarts.clone();
+    (fast.classical.change_memory_s, fast.classical.change_steps) = (5.0, 3);
+    let (err_fast, back_fast) = follow(&fast);
+    eprintln!("back within 8° after the re-mount: default {back_default:.1} s, restarts alone {back_restarts:.1} s, fast preset {back_fast:.1} s");
+    assert!(err_restarts < 8.0 && err_fast < 8.0, "final errors {err_restarts:.1}°, {err_fast:.1}°");
+    // A set restarted at most 5 s after the change holds only the new
+    // mounting; it speaks after 5 s of samples (`kinematic_min_s`) and must
+    // disagree for 6 steps (3 s): back within about 13 s, plus 2 s of margin.
+    // The default detector's 20 s memory still holds the old mounting then
+    // (17.9 s here at stop 15).
+    assert!(back_restarts <= 15.0 && back_restarts + 2.0 < back_default, "restarts alone {back_restarts:.1} s, default {back_default:.1} s");
+    assert!(back_fast <= back_restarts + 0.5, "fast preset {back_fast:.1} s, restarts alone {back_restarts:.1} s");
 }
 
 /// `mountnet eval --reset-at-change`: a change run that resets the alignment
