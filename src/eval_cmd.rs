@@ -52,6 +52,13 @@ pub struct EvalArgs {
     /// how fast the estimator converges afresh, without re-mount detection.
     #[arg(long)]
     pub reset_at_change: bool,
+    /// Add a constant gyro bias to every sample of every drive, rad/s in the
+    /// sensor frame (X,Y,Z), as an uncalibrated MEMS gyro would have (an
+    /// MPU-6050's is up to a few tenths of a rad/s): measures how the
+    /// estimators stand it. The yaw-rate part (Z for a flat box) is not
+    /// observable from gravity, so levelling cannot remove it.
+    #[arg(long, value_delimiter = ',', value_name = "X,Y,Z", allow_negative_numbers = true)]
+    pub gyro_bias: Option<Vec<f32>>,
     #[command(flatten)]
     pub csv: CsvArgs,
 }
@@ -87,6 +94,8 @@ struct Report {
     change: ChangeSummary,
     /// Whether the change runs reset the alignment at the change (`--reset-at-change`).
     reset_at_change: bool,
+    /// The gyro bias added to every sample (`--gyro-bias`), rad/s.
+    gyro_bias_rad_s: Option<Vec<f32>>,
     per_drive: Vec<DriveRow>,
     error_curve: Vec<mountnet_core::eval::AtTime>,
 }
@@ -119,6 +128,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         Some(p) => Some(mountnet_model::dataset::Split::load(p).map_err(anyhow::Error::msg)?),
         None => None,
     };
+    if let Some(b) = &a.gyro_bias {
+        anyhow::ensure!(b.len() == 3 && b.iter().all(|v| v.is_finite()), "--gyro-bias {b:?}: give three finite rates, X,Y,Z in rad/s");
+    }
     std::fs::create_dir_all(&a.out).with_context(|| format!("{}: cannot create", a.out.display()))?;
 
     let bar = ProgressBar::new(files.len() as u64);
@@ -139,6 +151,13 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         }
         let mut drive = load_drive(f, &a.csv)?;
         drive.meta.name = name.clone();
+        if let Some(b) = &a.gyro_bias {
+            for s in &mut drive.samples {
+                for (g, b) in s.gyro.iter_mut().zip(b) {
+                    *g += b;
+                }
+            }
+        }
         let Some(base) = drive.meta.base_mount_deg() else {
             skipped.push(format!("{}: no known or reference mounting", f.display()));
             bar.inc(1);
@@ -225,6 +244,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         by_group,
         change,
         reset_at_change: a.reset_at_change,
+        gyro_bias_rad_s: a.gyro_bias.clone(),
         per_drive: rows,
         error_curve: curve,
     };

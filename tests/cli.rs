@@ -320,6 +320,34 @@ fn eval_writes_table_json_and_plots() {
     std::fs::remove_dir_all(&d3).ok();
 }
 
+/// `eval --gyro-bias X,Y,Z`: the report says what was added, a yaw-rate bias
+/// moves the estimates of the two recordings (they never stand still, so
+/// nothing can learn it), and a malformed value is a one-line error.
+#[test]
+fn eval_gyro_bias_is_added_to_every_sample_and_checked() {
+    let data = root().join("recordings");
+    let eval = |dir: &std::path::Path, extra: &[&str]| {
+        let mut args = vec!["eval", "--data", data.to_str().unwrap(), "--rotations", "1", "--seed", "7", "--no-plots", "--out", dir.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        mountnet(&args)
+    };
+    let (d, d2) = (tmpdir("eval-bias0"), tmpdir("eval-bias"));
+    let (plain, biased) = (eval(&d, &[]), eval(&d2, &["--gyro-bias", "0,0,-0.05"]));
+    assert!(plain.status.success() && biased.status.success(), "{}", String::from_utf8_lossy(&biased.stderr));
+    let read = |dir: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap() };
+    let (r0, r1) = (read(&d), read(&d2));
+    assert_eq!(r0["gyro_bias_rad_s"], serde_json::Value::Null);
+    assert_eq!(r1["gyro_bias_rad_s"], serde_json::json!([0.0, 0.0, -0.05]));
+    assert_ne!(r0["overall"]["smoothed"], r1["overall"]["smoothed"], "a 0.05 rad/s yaw-rate bias changed nothing");
+    for bad in ["0,1", "0,0,nan"] {
+        let out = eval(&d, &["--gyro-bias", bad]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains("--gyro-bias") && err.contains("three finite rates") && !err.contains("panicked"), "{bad}: {err}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+    std::fs::remove_dir_all(&d2).ok();
+}
+
 /// Inputs found by the MCAP fuzzer: a 29- or 35-byte file whose string length
 /// field says 3 GiB. Run under a 1 GiB address-space limit, as on a small edge
 /// box: the reader must refuse them with a one-line error, not try to allocate.

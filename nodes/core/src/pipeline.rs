@@ -8,7 +8,7 @@ use crate::estimator::{Classical, ClassicalConfig, Estimator};
 use crate::message::{ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_ACCUMULATED, RAW_FLAG_MOVING, RAW_FLAG_REMOUNT, RAW_FLAG_VALID, RAW_FLAG_WINDOW};
 use crate::preprocess::{PreprocessConfig, PreprocessStats, Preprocessor};
 use crate::smoother::{Smoother, SmootherConfig, SmootherMode, CLASSICAL_N, DEFAULT_MODEL_MEMORY_S, FUSION_MEMORY_S, MAX_N};
-use crate::window::{MotionConfig, Step, Windower};
+use crate::window::{MotionConfig, Step, Window, Windower, YawRateBias};
 
 /// A pipeline stage: one input in, zero or more outputs appended to `out`.
 /// Implementations must not allocate per call once `out` has capacity.
@@ -209,13 +209,23 @@ pub struct InferStage {
     windower: Windower,
     estimator: Box<dyn Estimator>,
     motion: MotionConfig,
+    /// The yaw-rate bias learned while standing ([`MotionConfig::yaw_bias_memory_s`]).
+    bias: YawRateBias,
+    /// The current window with the bias taken off.
+    unbiased: Window,
     seq: u64,
 }
 
 impl InferStage {
     /// A stage around `estimator`.
     pub fn new(estimator: Box<dyn Estimator>, motion: MotionConfig) -> Self {
-        InferStage { windower: Windower::new(), estimator, motion, seq: 0 }
+        InferStage { windower: Windower::new(), estimator, motion, bias: YawRateBias::default(), unbiased: Window::default(), seq: 0 }
+    }
+
+    /// The yaw-rate bias learned so far (a sensor property: a reset of the
+    /// alignment keeps it).
+    pub fn yaw_rate_bias(&self) -> YawRateBias {
+        self.bias
     }
 
     /// The estimator's name.
@@ -241,7 +251,11 @@ impl Stage for InferStage {
         let mut raw = RawYaw { t_ns: s.t_ns, seq: self.seq, yaw_rad: f32::NAN, roll: s.roll, pitch: s.pitch, ..Default::default() };
         self.seq += 1;
         if step == Step::Full {
-            let w = self.windower.window();
+            let mut w = self.windower.window();
+            if self.motion.yaw_bias_memory_s > 0.0 {
+                self.bias.learn(w, &self.motion);
+                w = self.bias.remove(w, &mut self.unbiased);
+            }
             let moving = self.motion.moving(w);
             let ev = self.estimator.update(w, moving);
             raw.flags |= RAW_FLAG_WINDOW;
@@ -301,6 +315,11 @@ impl Pipeline {
     /// Preprocessing counters (what was dropped and why).
     pub fn stats(&self) -> &PreprocessStats {
         self.pre.stats()
+    }
+
+    /// The yaw-rate bias learned so far ([`InferStage::yaw_rate_bias`]).
+    pub fn yaw_rate_bias(&self) -> YawRateBias {
+        self.infer.yaw_rate_bias()
     }
 
     /// The estimator's name.

@@ -147,6 +147,14 @@ pub struct Motion {
     pub gyro_rms: f64,
     /// Standard deviation of the horizontal specific force (both axes), m/s².
     pub acc_h_std: f64,
+    /// Standard deviation of the angular rate about its mean (all axes),
+    /// rad/s: unlike the RMS, blind to a constant gyro bias.
+    pub gyro_std: f64,
+    /// Length of the mean horizontal specific force, m/s² (0 at rest once
+    /// levelled; speed × yaw rate in a steady turn).
+    pub acc_h_mean: f64,
+    /// Mean vertical angular rate (the yaw rate), rad/s.
+    pub yaw_rate_mean: f64,
 }
 
 /// Thresholds for [`Motion::is_moving`].
@@ -160,11 +168,15 @@ pub struct MotionConfig {
     /// Seconds of moving average the statistics are taken over (0: the raw
     /// samples). The thresholds then apply to the averaged signals.
     pub lowpass_s: f64,
+    /// Learn the yaw-rate bias from still windows ([`YawRateBias`]) with this
+    /// memory, seconds of standing still, and remove it from every window
+    /// before the motion test and the estimators (0 = off; default 30 s).
+    pub yaw_bias_memory_s: f64,
 }
 
 impl Default for MotionConfig {
     fn default() -> Self {
-        MotionConfig { gyro_rms_rad_s: 0.02, acc_h_std_m_s2: 0.12, lowpass_s: 0.0 }
+        MotionConfig { gyro_rms_rad_s: 0.02, acc_h_std_m_s2: 0.12, lowpass_s: 0.0, yaw_bias_memory_s: 30.0 }
     }
 }
 
@@ -177,7 +189,7 @@ impl MotionConfig {
 
     /// What is wrong with these thresholds, if anything.
     pub fn check(&self) -> Result<(), String> {
-        for (name, v) in [("gyro_rms_rad_s", self.gyro_rms_rad_s), ("acc_h_std_m_s2", self.acc_h_std_m_s2)] {
+        for (name, v) in [("gyro_rms_rad_s", self.gyro_rms_rad_s), ("acc_h_std_m_s2", self.acc_h_std_m_s2), ("yaw_bias_memory_s", self.yaw_bias_memory_s)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("motion.{name} = {v}: must be a number, 0 or more"));
             }
@@ -213,8 +225,12 @@ impl Motion {
     fn of_samples(data: &[[f32; CHANNELS]]) -> Motion {
         let n = data.len().max(1) as f64;
         let (mut g2, mut sx, mut sy, mut sxx, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut sg = [0.0f64; 3];
         for s in data {
             g2 += (s[3] * s[3] + s[4] * s[4] + s[5] * s[5]) as f64;
+            for (m, v) in sg.iter_mut().zip(&s[3..]) {
+                *m += *v as f64;
+            }
             let (x, y) = (s[0] as f64, s[1] as f64);
             sx += x;
             sy += y;
@@ -222,12 +238,76 @@ impl Motion {
             syy += y * y;
         }
         let var = (sxx / n - (sx / n).powi(2)) + (syy / n - (sy / n).powi(2));
-        Motion { gyro_rms: (g2 / n).sqrt(), acc_h_std: var.max(0.0).sqrt() }
+        let gyro_var = g2 / n - sg.iter().map(|m| (m / n).powi(2)).sum::<f64>();
+        Motion {
+            gyro_rms: (g2 / n).sqrt(),
+            acc_h_std: var.max(0.0).sqrt(),
+            gyro_std: gyro_var.max(0.0).sqrt(),
+            acc_h_mean: (sx / n).hypot(sy / n),
+            yaw_rate_mean: sg[2] / n,
+        }
+    }
+
+    /// Whether the vehicle stood still during the window, whatever the gyro
+    /// bias: the angular rate varies no more than the gyro threshold allows
+    /// about its mean, and the horizontal specific force neither varies nor,
+    /// on average, exceeds the acceleration threshold (a steady turn has a
+    /// constant yaw rate too, but a mean lateral force of speed × yaw rate).
+    pub fn is_still(&self, cfg: &MotionConfig) -> bool {
+        self.gyro_std <= cfg.gyro_rms_rad_s && self.acc_h_std <= cfg.acc_h_std_m_s2 && self.acc_h_mean <= cfg.acc_h_std_m_s2
     }
 
     /// Whether the vehicle moved during the window.
     pub fn is_moving(&self, cfg: &MotionConfig) -> bool {
         self.gyro_rms > cfg.gyro_rms_rad_s || self.acc_h_std > cfg.acc_h_std_m_s2
+    }
+}
+
+/// The yaw-rate bias, learned while the vehicle stands still.
+///
+/// Levelling estimates the gyro bias about the horizontal axes from gravity,
+/// but gravity says nothing about the vertical one. A constant yaw-rate bias
+/// b (an uncalibrated MEMS gyro's is up to tenths of a rad/s) makes every
+/// standing window look like motion to [`MotionConfig::moving`] (its RMS is
+/// |b|), and it feeds the estimators' yaw-rate statistics. While standing
+/// still ([`Motion::is_still`], which a bias does not fool) the mean yaw rate
+/// is b; this averages it over the still windows (exponentially, with
+/// [`MotionConfig::yaw_bias_memory_s`]) and takes it off the windows.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct YawRateBias {
+    /// The estimate, rad/s (0 before the first still window).
+    pub rad_s: f64,
+    /// Still windows it has learned from.
+    pub still_windows: u64,
+}
+
+impl YawRateBias {
+    /// Learn from `w` if it is still; true if it was. Off (false) when
+    /// `yaw_bias_memory_s` is 0.
+    pub fn learn(&mut self, w: &Window, cfg: &MotionConfig) -> bool {
+        if cfg.yaw_bias_memory_s <= 0.0 {
+            return false;
+        }
+        let m = Motion::of(w);
+        if !m.is_still(cfg) {
+            return false;
+        }
+        // Each step brings 0.5 s of new samples; the first still window sets the estimate.
+        let step_s = STEP_LEN as f64 / crate::preprocess::OUTPUT_RATE_HZ;
+        let a = if self.still_windows == 0 { 1.0 } else { (step_s / cfg.yaw_bias_memory_s).min(1.0) };
+        self.rad_s += a * (m.yaw_rate_mean - self.rad_s);
+        self.still_windows += 1;
+        true
+    }
+
+    /// `w` with the bias taken off its yaw rate, into `out` (no allocation).
+    pub fn remove<'a>(&self, w: &Window, out: &'a mut Window) -> &'a Window {
+        out.clone_from(w);
+        let b = self.rad_s as f32;
+        for s in out.data.iter_mut() {
+            s[5] -= b;
+        }
+        out
     }
 }
 
@@ -274,13 +354,61 @@ mod tests {
 
     #[test]
     fn the_lowpassed_detector_ignores_a_shake_and_keeps_slow_motion() {
-        let cfg = MotionConfig { gyro_rms_rad_s: 0.006, acc_h_std_m_s2: 0.12, lowpass_s: 0.5 };
+        let cfg = MotionConfig { gyro_rms_rad_s: 0.006, acc_h_std_m_s2: 0.12, lowpass_s: 0.5, ..MotionConfig::default() };
         let raw = MotionConfig { lowpass_s: 0.0, ..MotionConfig::default() };
         let idle = shaken_window(0.0, 0.6);
         assert!(raw.moving(&idle), "the raw detector takes the shake for motion: {:?}", Motion::of(&idle));
         assert!(!cfg.moving(&idle), "{:?}", Motion::of_lowpassed(&idle, 10));
         let driving = shaken_window(0.4, 0.6);
         assert!(cfg.moving(&driving), "{:?}", Motion::of_lowpassed(&driving, 10));
+    }
+
+    /// A window standing still (accelerometer and gyro noise only) whose yaw
+    /// rate carries a constant bias.
+    fn still_window(bias: f32) -> Window {
+        let mut w = Window::default();
+        for (i, s) in w.data.iter_mut().enumerate() {
+            let n = ((i * 37 % 11) as f32 - 5.0) / 5.0;
+            (s[0], s[1], s[5]) = (0.02 * n, -0.02 * n, bias + 0.002 * n);
+        }
+        w
+    }
+
+    #[test]
+    fn a_yaw_rate_bias_fools_the_rms_test_but_not_the_still_test() {
+        let cfg = MotionConfig::default();
+        let w = still_window(0.05);
+        assert!(cfg.moving(&w), "the bias alone has an RMS of 0.05 rad/s: {:?}", Motion::of(&w));
+        assert!(Motion::of(&w).is_still(&cfg), "{:?}", Motion::of(&w));
+        let mut b = YawRateBias::default();
+        assert!(b.learn(&w, &cfg));
+        // The noise's mean over the window is 2e-5 rad/s.
+        assert!((b.rad_s - 0.05).abs() < 1e-4 && b.still_windows == 1, "{b:?}");
+        let mut out = Window::default();
+        assert!(!cfg.moving(b.remove(&w, &mut out)), "with the bias removed the window stands still");
+        assert_eq!(out.data[7][0], w.data[7][0]);
+        // Later still windows move the estimate by 0.5 s of the 30 s memory.
+        assert!(b.learn(&still_window(0.08), &cfg));
+        assert!((b.rad_s - (0.05 + 0.03 * 0.5 / 30.0)).abs() < 1e-4, "{b:?}");
+        // Off at 0: nothing learned.
+        let off = MotionConfig { yaw_bias_memory_s: 0.0, ..cfg };
+        let mut b = YawRateBias::default();
+        assert!(!b.learn(&w, &off) && b == YawRateBias::default());
+    }
+
+    #[test]
+    fn a_steady_turn_or_a_shake_is_not_still() {
+        let cfg = MotionConfig::default();
+        // A steady turn: constant yaw rate, and the constant lateral force of speed × yaw rate.
+        let mut turn = still_window(0.1);
+        for s in turn.data.iter_mut() {
+            s[1] += 1.0;
+        }
+        let m = Motion::of(&turn);
+        assert!(m.gyro_std < cfg.gyro_rms_rad_s && !m.is_still(&cfg), "{m:?}");
+        assert!(!YawRateBias::default().learn(&turn, &cfg));
+        let idle = shaken_window(0.0, 0.6);
+        assert!(!Motion::of(&idle).is_still(&cfg), "{:?}", Motion::of(&idle));
     }
 
     #[test]
@@ -291,6 +419,8 @@ mod tests {
         let e = MotionConfig { gyro_rms_rad_s: f64::NAN, ..MotionConfig::default() }.check().unwrap_err();
         assert!(e.contains("motion.gyro_rms_rad_s = NaN"), "{e}");
         assert!(MotionConfig { lowpass_s: -1.0, ..MotionConfig::default() }.check().is_err());
+        let e = MotionConfig { yaw_bias_memory_s: -1.0, ..MotionConfig::default() }.check().unwrap_err();
+        assert!(e.contains("motion.yaw_bias_memory_s = -1"), "{e}");
     }
 
     #[test]

@@ -587,8 +587,14 @@ fn remount_across_a_gap_is_followed() {
 /// KITTI 2011_10_03_drive_0027 (471 s of city driving) from `../shared/data`,
 /// or none (with a note) in a checkout without the project's drives beside it.
 fn city_drive_0027() -> Option<mountnet_core::drive::Drive> {
+    shared_drive("kitti/2011_10_03_drive_0027_extract.csv")
+}
+
+/// A drive of `../shared/data` by its path there, or none (with a note) in a
+/// checkout without the project's drives beside it.
+fn shared_drive(rel: &str) -> Option<mountnet_core::drive::Drive> {
     use mountnet_core::csv_reader::CsvOptions;
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/kitti/2011_10_03_drive_0027_extract.csv");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(rel);
     if !path.is_file() {
         // The project's drives live beside the clone (../shared/data), as in
         // `mcap_roundtrip.rs`; a checkout without them cannot run these tests.
@@ -703,4 +709,40 @@ fn a_reset_at_the_change_forgets_the_old_mounting_at_once() {
     let s = summarise_change(&[&reset]);
     assert_eq!(s.runs, 1);
     assert_eq!(s.within_10s, if b_reset <= 10.0 { 1.0 } else { 0.0 });
+}
+
+/// A constant yaw-rate bias (an uncalibrated MEMS gyro's) added to a real
+/// drive with stops (NEU 123Rahulkumar456, a validation drive of 432 s from
+/// `../shared/data`): the learner of `motion.yaw_bias_memory_s` finds it while
+/// the car stands, and the estimate stays near the unbiased drive's (mean
+/// difference over the drive's outputs); without it the bias pulls the
+/// estimate away for minutes. The two recordings in `recordings/` have no
+/// stop, so the learner has nothing to learn from (and changes nothing).
+#[test]
+fn a_yaw_rate_bias_is_learned_while_standing_and_removed() {
+    const BIAS: f32 = 0.05;
+    let Some(neu) = shared_drive("neu/123Rahulkumar456_2022-10-25_drive.csv") else { return };
+    for (name, s) in [("123Rahulkumar456", neu.samples), (CLEAN, load(CLEAN))] {
+        let unbiased = run(&s).0;
+        let biased: Vec<ImuSample> = s.iter().map(|x| ImuSample { gyro: [x.gyro[0], x.gyro[1], x.gyro[2] + BIAS], ..*x }).collect();
+        let run_with = |memory_s: f64| {
+            let mut cfg = PipelineConfig::default();
+            cfg.motion.yaw_bias_memory_s = memory_s; // 30 s is the default
+            let mut p = Pipeline::new(&cfg).expect("pipeline");
+            let est = p.run(&biased);
+            assert_eq!(est.len(), unbiased.len());
+            let d: Vec<f64> = est.iter().zip(&unbiased).filter(|(a, b)| a.yaw_rad.is_finite() && b.yaw_rad.is_finite()).map(|(a, b)| diff_deg((a.yaw_rad as f64).to_degrees(), (b.yaw_rad as f64).to_degrees()).abs()).collect();
+            (d.iter().sum::<f64>() / d.len().max(1) as f64, p.yaw_rate_bias())
+        };
+        let ((err_off, _), (err_on, bias)) = (run_with(0.0), run_with(30.0));
+        eprintln!("{name}: bias {BIAS} rad/s, mean difference from the unbiased run {err_off:.2}° without the learner, {err_on:.2}° with it (learned {:.4} rad/s from {} still windows)", bias.rad_s, bias.still_windows);
+        if name == CLEAN {
+            // No stop: nothing learned, the same estimate.
+            assert_eq!((bias.still_windows, err_on), (0, err_off), "{name}");
+            continue;
+        }
+        // The levelled frame's vertical is the sensor's ±z for a flat box.
+        assert!(bias.still_windows > 0 && (bias.rad_s.abs() - BIAS as f64).abs() < 0.005, "{name}: learned {bias:?}");
+        assert!(err_on < 5.0 && err_off > err_on + 10.0, "{name}: {err_on:.1}° from the unbiased run with the learner, {err_off:.1}° without");
+    }
 }
