@@ -252,7 +252,7 @@ impl Stage for InferStage {
         self.seq += 1;
         if step == Step::Full {
             let mut w = self.windower.window();
-            if self.motion.yaw_bias_memory_s > 0.0 {
+            if self.motion.learns_yaw_bias() {
                 self.bias.learn(w, &self.motion);
                 w = self.bias.remove(w, &mut self.unbiased);
             }

@@ -172,11 +172,15 @@ pub struct MotionConfig {
     /// memory, seconds of standing still, and remove it from every window
     /// before the motion test and the estimators (0 = off; default 30 s).
     pub yaw_bias_memory_s: f64,
+    /// Until the first still window, take the bias from the most common yaw
+    /// rate of the last this many seconds (a car drives straight more than
+    /// at any one turn rate; 0 = off). See [`YawRateBias`].
+    pub yaw_bias_mode_s: f64,
 }
 
 impl Default for MotionConfig {
     fn default() -> Self {
-        MotionConfig { gyro_rms_rad_s: 0.02, acc_h_std_m_s2: 0.12, lowpass_s: 0.0, yaw_bias_memory_s: 30.0 }
+        MotionConfig { gyro_rms_rad_s: 0.02, acc_h_std_m_s2: 0.12, lowpass_s: 0.0, yaw_bias_memory_s: 30.0, yaw_bias_mode_s: 60.0 }
     }
 }
 
@@ -187,9 +191,14 @@ impl MotionConfig {
         Motion::of_lowpassed(w, len).is_moving(self)
     }
 
+    /// Whether the yaw-rate bias is learned at all ([`YawRateBias`]).
+    pub fn learns_yaw_bias(&self) -> bool {
+        self.yaw_bias_memory_s > 0.0 || self.yaw_bias_mode_s > 0.0
+    }
+
     /// What is wrong with these thresholds, if anything.
     pub fn check(&self) -> Result<(), String> {
-        for (name, v) in [("gyro_rms_rad_s", self.gyro_rms_rad_s), ("acc_h_std_m_s2", self.acc_h_std_m_s2), ("yaw_bias_memory_s", self.yaw_bias_memory_s)] {
+        for (name, v) in [("gyro_rms_rad_s", self.gyro_rms_rad_s), ("acc_h_std_m_s2", self.acc_h_std_m_s2), ("yaw_bias_memory_s", self.yaw_bias_memory_s), ("yaw_bias_mode_s", self.yaw_bias_mode_s)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("motion.{name} = {v}: must be a number, 0 or more"));
             }
@@ -273,31 +282,104 @@ impl Motion {
 /// still ([`Motion::is_still`], which a bias does not fool) the mean yaw rate
 /// is b; this averages it over the still windows (exponentially, with
 /// [`MotionConfig::yaw_bias_memory_s`]) and takes it off the windows.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+///
+/// Before the first still window (many drives never stop) it can take the
+/// bias from the **mode** of the yaw rate instead
+/// ([`MotionConfig::yaw_bias_mode_s`]): a car drives straight, at a yaw rate
+/// of b, more than at any one turn rate. A histogram of the samples' yaw
+/// rates (bins of [`MODE_BIN_RAD_S`] over ±[`MODE_RANGE_RAD_S`], forgotten
+/// exponentially) gives the busiest five-bin stretch, and the mean yaw rate
+/// in it is the estimate, once [`MODE_MIN_S`] seconds of samples are in and
+/// the stretch holds [`MODE_MIN_SHARE`] of them.
+#[derive(Clone, Copy, PartialEq)]
 pub struct YawRateBias {
     /// The estimate, rad/s (0 before the first still window).
     pub rad_s: f64,
     /// Still windows it has learned from.
     pub still_windows: u64,
+    /// The yaw-rate histogram: samples per bin, and their sum of yaw rates.
+    counts: [f64; MODE_BINS],
+    sums: [f64; MODE_BINS],
+    /// Seconds of samples in the histogram (forgotten like it).
+    mode_s: f64,
+}
+
+/// Width of a bin of the yaw-rate histogram of [`YawRateBias`], rad/s.
+pub const MODE_BIN_RAD_S: f64 = 0.0025;
+/// The histogram covers yaw rates in ±this, rad/s.
+pub const MODE_RANGE_RAD_S: f64 = 0.25;
+/// Bins of the histogram.
+const MODE_BINS: usize = (2.0 * MODE_RANGE_RAD_S / MODE_BIN_RAD_S) as usize;
+/// Seconds of samples before the mode gives an estimate.
+pub const MODE_MIN_S: f64 = 10.0;
+/// ... and the share of them that its five-bin stretch must hold.
+pub const MODE_MIN_SHARE: f64 = 0.5;
+
+impl std::fmt::Debug for YawRateBias {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("YawRateBias").field("rad_s", &self.rad_s).field("still_windows", &self.still_windows).field("mode_s", &self.mode_s).finish_non_exhaustive()
+    }
+}
+
+impl Default for YawRateBias {
+    fn default() -> Self {
+        YawRateBias { rad_s: 0.0, still_windows: 0, counts: [0.0; MODE_BINS], sums: [0.0; MODE_BINS], mode_s: 0.0 }
+    }
 }
 
 impl YawRateBias {
-    /// Learn from `w` if it is still; true if it was. Off (false) when
-    /// `yaw_bias_memory_s` is 0.
+    /// Learn from `w`: from its new samples' yaw rates (the mode, if on),
+    /// and from the whole window if it is still; true if it was still. Off
+    /// (false, nothing learned) when both memories are 0.
     pub fn learn(&mut self, w: &Window, cfg: &MotionConfig) -> bool {
-        if cfg.yaw_bias_memory_s <= 0.0 {
-            return false;
+        if cfg.yaw_bias_mode_s > 0.0 {
+            self.add_to_mode(w.fresh(), cfg.yaw_bias_mode_s);
         }
-        let m = Motion::of(w);
-        if !m.is_still(cfg) {
-            return false;
+        let still = cfg.yaw_bias_memory_s > 0.0 && Motion::of(w).is_still(cfg);
+        if still {
+            // Each step brings 0.5 s of new samples; the first still window sets the estimate.
+            let step_s = STEP_LEN as f64 / crate::preprocess::OUTPUT_RATE_HZ;
+            let a = if self.still_windows == 0 { 1.0 } else { (step_s / cfg.yaw_bias_memory_s).min(1.0) };
+            self.rad_s += a * (Motion::of(w).yaw_rate_mean - self.rad_s);
+            self.still_windows += 1;
+        } else if self.still_windows == 0 && self.mode_s >= MODE_MIN_S {
+            // A turn's changing rates spread over many bins; straight
+            // driving at the bias fills one stretch.
+            let (m, share) = self.mode_share();
+            if share >= MODE_MIN_SHARE {
+                self.rad_s = m;
+            }
         }
-        // Each step brings 0.5 s of new samples; the first still window sets the estimate.
-        let step_s = STEP_LEN as f64 / crate::preprocess::OUTPUT_RATE_HZ;
-        let a = if self.still_windows == 0 { 1.0 } else { (step_s / cfg.yaw_bias_memory_s).min(1.0) };
-        self.rad_s += a * (m.yaw_rate_mean - self.rad_s);
-        self.still_windows += 1;
-        true
+        still
+    }
+
+    /// Forget the histogram by one step and add `fresh`'s yaw rates.
+    fn add_to_mode(&mut self, fresh: &[[f32; CHANNELS]], memory_s: f64) {
+        let dt = 1.0 / crate::preprocess::OUTPUT_RATE_HZ;
+        let lambda = (-(fresh.len() as f64 * dt) / memory_s).exp();
+        for (c, s) in self.counts.iter_mut().zip(self.sums.iter_mut()) {
+            *c *= lambda;
+            *s *= lambda;
+        }
+        self.mode_s *= lambda;
+        for x in fresh {
+            let wz = x[5] as f64;
+            let bin = ((wz + MODE_RANGE_RAD_S) / MODE_BIN_RAD_S).floor();
+            if (0.0..MODE_BINS as f64).contains(&bin) {
+                self.counts[bin as usize] += 1.0;
+                self.sums[bin as usize] += wz;
+            }
+            self.mode_s += dt;
+        }
+    }
+
+    /// The mean yaw rate in the histogram's busiest five-bin stretch, and
+    /// the share of the samples in it.
+    fn mode_share(&self) -> (f64, f64) {
+        let sum5 = |a: &[f64; MODE_BINS], i: usize| a[i.saturating_sub(2)..(i + 3).min(MODE_BINS)].iter().sum::<f64>();
+        let best = (0..MODE_BINS).max_by(|&i, &j| sum5(&self.counts, i).total_cmp(&sum5(&self.counts, j))).unwrap_or(0);
+        let (n, all) = (sum5(&self.counts, best), self.counts.iter().sum::<f64>());
+        if n > 0.0 { (sum5(&self.sums, best) / n, n / all) } else { (0.0, 0.0) }
     }
 
     /// `w` with the bias taken off its yaw rate, into `out` (no allocation).
@@ -396,6 +478,43 @@ mod tests {
         assert!(!b.learn(&w, &off) && b == YawRateBias::default());
     }
 
+    /// Feed `steps` 0.5 s steps whose yaw rate at time t is `yaw(t)`, with a
+    /// varying forward force (never still), to a fresh learner.
+    fn learn_driving(steps: usize, yaw: impl Fn(f32) -> f32) -> Vec<YawRateBias> {
+        let (cfg, mut b) = (MotionConfig::default(), YawRateBias::default());
+        let mut w = Window { new_samples: STEP_LEN, ..Window::default() };
+        (0..steps)
+            .map(|step| {
+                for (i, s) in w.data.iter_mut().enumerate() {
+                    let t = step as f32 * 0.5 + (i as f32 - 99.0) * 0.05;
+                    (s[0], s[5]) = (0.5 * (3.0 * t).sin(), yaw(t));
+                }
+                assert!(!b.learn(&w, &cfg), "a driving window is not still");
+                b
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_most_common_yaw_rate_gives_the_bias_of_a_car_that_never_stops() {
+        // 30 s: straight at a bias of 0.04 rad/s (with noise), and a 5 s turn.
+        let turn = |t: f32| if (10.0..15.0).contains(&t) { 0.1 + 0.02 * (t - 10.0) } else { 0.0 };
+        let seen = learn_driving(60, |t| 0.04 + turn(t) + 0.003 * (7.0 * t).sin());
+        // Nothing before 10 s of samples, forgotten with the 60 s memory:
+        // 0.5·(1 − λⁿ)/(1 − λ) ≥ 10 with λ = e^(−0.5/60) at n = 22 steps.
+        let first = seen.iter().position(|b| b.rad_s != 0.0);
+        assert_eq!(first, Some(21), "first estimate at step {first:?}");
+        let last = seen.last().unwrap();
+        assert!((last.rad_s - 0.04).abs() < 0.002 && last.still_windows == 0, "{last:?}");
+        // Turning all the time at changing rates: no stretch of five bins
+        // holds half the samples, so no estimate.
+        let seen = learn_driving(60, |t| 0.15 + 0.1 * (0.5 * t).sin());
+        assert_eq!(seen.last().unwrap().rad_s, 0.0);
+        // Off at 0.
+        let off = MotionConfig { yaw_bias_mode_s: 0.0, yaw_bias_memory_s: 0.0, ..MotionConfig::default() };
+        assert!(!off.learns_yaw_bias() && MotionConfig::default().learns_yaw_bias());
+    }
+
     #[test]
     fn a_steady_turn_or_a_shake_is_not_still() {
         let cfg = MotionConfig::default();
@@ -421,6 +540,8 @@ mod tests {
         assert!(MotionConfig { lowpass_s: -1.0, ..MotionConfig::default() }.check().is_err());
         let e = MotionConfig { yaw_bias_memory_s: -1.0, ..MotionConfig::default() }.check().unwrap_err();
         assert!(e.contains("motion.yaw_bias_memory_s = -1"), "{e}");
+        let e = MotionConfig { yaw_bias_mode_s: f64::INFINITY, ..MotionConfig::default() }.check().unwrap_err();
+        assert!(e.contains("motion.yaw_bias_mode_s = inf"), "{e}");
     }
 
     #[test]

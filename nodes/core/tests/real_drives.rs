@@ -711,13 +711,15 @@ fn a_reset_at_the_change_forgets_the_old_mounting_at_once() {
     assert_eq!(s.within_10s, if b_reset <= 10.0 { 1.0 } else { 0.0 });
 }
 
-/// A constant yaw-rate bias (an uncalibrated MEMS gyro's) added to a real
-/// drive with stops (NEU 123Rahulkumar456, a validation drive of 432 s from
-/// `../shared/data`): the learner of `motion.yaw_bias_memory_s` finds it while
-/// the car stands, and the estimate stays near the unbiased drive's (mean
-/// difference over the drive's outputs); without it the bias pulls the
-/// estimate away for minutes. The two recordings in `recordings/` have no
-/// stop, so the learner has nothing to learn from (and changes nothing).
+/// A constant yaw-rate bias (an uncalibrated MEMS gyro's) added to real
+/// drives: over the second half of the drive the estimate stays near the
+/// unbiased drive's (mean difference) with the learner, and without it the
+/// bias pulls it away. (The first half holds what the estimators learned
+/// before the bias was known.) On a drive with stops (NEU 123Rahulkumar456, a validation drive
+/// of 432 s from `../shared/data`) the learner finds the bias while the car
+/// stands (`motion.yaw_bias_memory_s`); on the recording
+/// `kitti_2011_10_03_drive_0047`, which never stops, from the most common
+/// yaw rate (`motion.yaw_bias_mode_s`).
 #[test]
 fn a_yaw_rate_bias_is_learned_while_standing_and_removed() {
     const BIAS: f32 = 0.05;
@@ -725,24 +727,23 @@ fn a_yaw_rate_bias_is_learned_while_standing_and_removed() {
     for (name, s) in [("123Rahulkumar456", neu.samples), (CLEAN, load(CLEAN))] {
         let unbiased = run(&s).0;
         let biased: Vec<ImuSample> = s.iter().map(|x| ImuSample { gyro: [x.gyro[0], x.gyro[1], x.gyro[2] + BIAS], ..*x }).collect();
-        let run_with = |memory_s: f64| {
+        let run_with = |learn: bool| {
             let mut cfg = PipelineConfig::default();
-            cfg.motion.yaw_bias_memory_s = memory_s; // 30 s is the default
+            if !learn {
+                (cfg.motion.yaw_bias_memory_s, cfg.motion.yaw_bias_mode_s) = (0.0, 0.0);
+            }
             let mut p = Pipeline::new(&cfg).expect("pipeline");
             let est = p.run(&biased);
             assert_eq!(est.len(), unbiased.len());
-            let d: Vec<f64> = est.iter().zip(&unbiased).filter(|(a, b)| a.yaw_rad.is_finite() && b.yaw_rad.is_finite()).map(|(a, b)| diff_deg((a.yaw_rad as f64).to_degrees(), (b.yaw_rad as f64).to_degrees()).abs()).collect();
+            let d: Vec<f64> = est.iter().zip(&unbiased).skip(est.len() / 2).filter(|(a, b)| a.yaw_rad.is_finite() && b.yaw_rad.is_finite()).map(|(a, b)| diff_deg((a.yaw_rad as f64).to_degrees(), (b.yaw_rad as f64).to_degrees()).abs()).collect();
             (d.iter().sum::<f64>() / d.len().max(1) as f64, p.yaw_rate_bias())
         };
-        let ((err_off, _), (err_on, bias)) = (run_with(0.0), run_with(30.0));
+        let ((err_off, _), (err_on, bias)) = (run_with(false), run_with(true));
         eprintln!("{name}: bias {BIAS} rad/s, mean difference from the unbiased run {err_off:.2}° without the learner, {err_on:.2}° with it (learned {:.4} rad/s from {} still windows)", bias.rad_s, bias.still_windows);
-        if name == CLEAN {
-            // No stop: nothing learned, the same estimate.
-            assert_eq!((bias.still_windows, err_on), (0, err_off), "{name}");
-            continue;
-        }
+        // Stops on the NEU drive, none on the recording.
+        assert_eq!(bias.still_windows == 0, name == CLEAN, "{name}: {bias:?}");
         // The levelled frame's vertical is the sensor's ±z for a flat box.
-        assert!(bias.still_windows > 0 && (bias.rad_s.abs() - BIAS as f64).abs() < 0.005, "{name}: learned {bias:?}");
-        assert!(err_on < 5.0 && err_off > err_on + 10.0, "{name}: {err_on:.1}° from the unbiased run with the learner, {err_off:.1}° without");
+        assert!((bias.rad_s.abs() - BIAS as f64).abs() < 0.005, "{name}: learned {bias:?}");
+        assert!(err_on < 5.0 && err_off > err_on + 5.0, "{name}: {err_on:.1}° from the unbiased run with the learner, {err_off:.1}° without");
     }
 }
