@@ -14,7 +14,8 @@
 //! - `infer_smoother/kitti_0047`: `InferStage` (windower + motion test +
 //!   classical estimator) and `Smoother` alone, over the drive's levelled
 //!   20 Hz stream computed beforehand. Throughput is in 0.5 s steps, so
-//!   1 / (elements/s) is the time per step.
+//!   1 / (elements/s) is the time per step. `…_no_bias_learner`: the same
+//!   with the yaw-rate bias learner off (`motion.yaw_bias_*_s = 0`).
 //!
 //! Run: `cargo bench -p mountnet-core --bench estimate`.
 
@@ -110,6 +111,10 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("infer_smoother");
     g.throughput(Throughput::Elements(steps as u64));
     g.bench_function("kitti_0047", |b| b.iter(|| run_infer_smoother(&cfg, &level, &mut raw, &mut out)));
+    // The same without the yaw-rate bias learner (its histogram and the window copy).
+    let mut no_bias = cfg.clone();
+    (no_bias.motion.yaw_bias_memory_s, no_bias.motion.yaw_bias_mode_s) = (0.0, 0.0);
+    g.bench_function("kitti_0047_no_bias_learner", |b| b.iter(|| run_infer_smoother(&no_bias, &level, &mut raw, &mut out)));
     g.finish();
 }
 

@@ -335,12 +335,13 @@ impl YawRateBias {
         if cfg.yaw_bias_mode_s > 0.0 {
             self.add_to_mode(w.fresh(), cfg.yaw_bias_mode_s);
         }
-        let still = cfg.yaw_bias_memory_s > 0.0 && Motion::of(w).is_still(cfg);
-        if still {
+        let m = (cfg.yaw_bias_memory_s > 0.0).then(|| Motion::of(w));
+        let still = m.is_some_and(|m| m.is_still(cfg));
+        if let (true, Some(m)) = (still, m) {
             // Each step brings 0.5 s of new samples; the first still window sets the estimate.
             let step_s = STEP_LEN as f64 / crate::preprocess::OUTPUT_RATE_HZ;
             let a = if self.still_windows == 0 { 1.0 } else { (step_s / cfg.yaw_bias_memory_s).min(1.0) };
-            self.rad_s += a * (Motion::of(w).yaw_rate_mean - self.rad_s);
+            self.rad_s += a * (m.yaw_rate_mean - self.rad_s);
             self.still_windows += 1;
         } else if self.still_windows == 0 && self.mode_s >= MODE_MIN_S {
             // A turn's changing rates spread over many bins; straight
@@ -376,10 +377,21 @@ impl YawRateBias {
     /// The mean yaw rate in the histogram's busiest five-bin stretch, and
     /// the share of the samples in it.
     fn mode_share(&self) -> (f64, f64) {
-        let sum5 = |a: &[f64; MODE_BINS], i: usize| a[i.saturating_sub(2)..(i + 3).min(MODE_BINS)].iter().sum::<f64>();
-        let best = (0..MODE_BINS).max_by(|&i, &j| sum5(&self.counts, i).total_cmp(&sum5(&self.counts, j))).unwrap_or(0);
-        let (n, all) = (sum5(&self.counts, best), self.counts.iter().sum::<f64>());
-        if n > 0.0 { (sum5(&self.sums, best) / n, n / all) } else { (0.0, 0.0) }
+        // One pass with a running sum over bins i−4..=i (the stretch ending at i).
+        let (mut run, mut all, mut best, mut best_end) = (0.0, 0.0, 0.0, 0);
+        for (i, &c) in self.counts.iter().enumerate() {
+            run += c;
+            all += c;
+            if i >= 5 {
+                run -= self.counts[i - 5];
+            }
+            if run > best {
+                (best, best_end) = (run, i);
+            }
+        }
+        let from = best_end.saturating_sub(4);
+        let sum: f64 = self.sums[from..=best_end].iter().sum();
+        if best > 0.0 { (sum / best, best / all) } else { (0.0, 0.0) }
     }
 
     /// `w` with the bias taken off its yaw rate, into `out` (no allocation).
