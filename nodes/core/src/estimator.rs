@@ -702,9 +702,9 @@ fn lowpass<'a>(w: &Window, length_s: f64, out: &'a mut [[f32; 6]; WINDOW_LEN]) -
 ///   memory ([`ClassicalConfig::change_memory_s`]) and sets restarted every
 ///   few seconds ([`ClassicalConfig::change_restart_s`]). When one disagrees
 ///   with the long-term estimate by more than `change_deg` (and
-///   `change_sigmas` σ) for `change_steps` steps, it replaces the long-term
-///   statistics, and the output says so ([`Evidence::remount`]) so that the
-///   smoother restarts.
+///   `change_sigmas` σ) for `change_steps` steps (the restarted sets: their
+///   own σ and steps), it replaces the long-term statistics, and the output
+///   says so ([`Evidence::remount`]) so that the smoother restarts.
 #[derive(Clone, Debug)]
 pub struct Classical {
     cfg: ClassicalConfig,
@@ -735,9 +735,10 @@ struct Candidate {
 }
 
 impl Candidate {
-    /// Count one step of disagreement with the long-term estimate `(pl, vl)`
-    /// (the test of [`ClassicalConfig::change_deg`]); true once it has
-    /// disagreed for `change_steps` steps.
+    /// Count one step of disagreement with the long-term estimate (angle,
+    /// variance): more than [`ClassicalConfig::change_deg`] and `sigmas` σ
+    /// of both, with a sign voted by `sigmas`; true once it has disagreed
+    /// for `steps` steps in a row.
     fn disagrees(&mut self, long: Option<(f64, f64)>, cfg: &ClassicalConfig, sigmas: f64, steps: u32) -> bool {
         let (Some((pl, vl)), Some((ps, vs, vote))) = (long.filter(|_| self.active), self.active.then(|| self.stats.estimate_with_vote(cfg)).flatten()) else {
             self.disagree = 0;
@@ -821,8 +822,8 @@ impl Classical {
         let Some(stats) = winner else { return false };
         self.long = stats;
         self.short.disagree = 0;
-        // The restarted sets began from the old mounting's estimate's
-        // point of view; they start again on the schedule.
+        // The restarted sets may hold samples from before the re-mount;
+        // they start again on the schedule.
         self.restarts = Default::default();
         self.next = 0;
         self.since_restart_s = f64::INFINITY;

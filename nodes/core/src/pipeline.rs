@@ -209,7 +209,8 @@ pub struct InferStage {
     windower: Windower,
     estimator: Box<dyn Estimator>,
     motion: MotionConfig,
-    /// The yaw-rate bias learned while standing ([`MotionConfig::yaw_bias_memory_s`]).
+    /// The yaw-rate bias learned while standing or from the most common yaw
+    /// rate ([`MotionConfig::yaw_bias_memory_s`], [`MotionConfig::yaw_bias_mode_s`]).
     bias: YawRateBias,
     /// The current window with the bias taken off.
     unbiased: Window,

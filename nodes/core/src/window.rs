@@ -272,7 +272,8 @@ impl Motion {
     }
 }
 
-/// The yaw-rate bias, learned while the vehicle stands still.
+/// The yaw-rate bias, learned while the vehicle stands still, or else from
+/// the most common yaw rate.
 ///
 /// Levelling estimates the gyro bias about the horizontal axes from gravity,
 /// but gravity says nothing about the vertical one. A constant yaw-rate bias
@@ -293,7 +294,7 @@ impl Motion {
 /// the stretch holds [`MODE_MIN_SHARE`] of them.
 #[derive(Clone, Copy, PartialEq)]
 pub struct YawRateBias {
-    /// The estimate, rad/s (0 before the first still window).
+    /// The estimate, rad/s (0 until one is learned).
     pub rad_s: f64,
     /// Still windows it has learned from.
     pub still_windows: u64,
@@ -484,10 +485,13 @@ mod tests {
         // Later still windows move the estimate by 0.5 s of the 30 s memory.
         assert!(b.learn(&still_window(0.08), &cfg));
         assert!((b.rad_s - (0.05 + 0.03 * 0.5 / 30.0)).abs() < 1e-4, "{b:?}");
-        // Off at 0: nothing learned.
-        let off = MotionConfig { yaw_bias_memory_s: 0.0, ..cfg };
+        // Off at 0 (both parts): nothing learned.
+        let off = MotionConfig { yaw_bias_memory_s: 0.0, yaw_bias_mode_s: 0.0, ..cfg };
         let mut b = YawRateBias::default();
         assert!(!b.learn(&w, &off) && b == YawRateBias::default());
+        // The still part alone off: a still window teaches nothing.
+        let mode_only = MotionConfig { yaw_bias_memory_s: 0.0, ..cfg };
+        assert!(!b.learn(&w, &mode_only) && b.still_windows == 0 && b.rad_s == 0.0, "{b:?}");
     }
 
     /// Feed `steps` 0.5 s steps whose yaw rate at time t is `yaw(t)`, with a
