@@ -130,12 +130,7 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
     let moving = steps.iter().filter(|s| s.state == mountnet_core::message::EstimateState::Tracking).count();
     let stationary = steps.iter().filter(|s| s.state == mountnet_core::message::EstimateState::Stationary).count();
     writeln!(out, "steps:      {} ({} tracking, {} stationary)", steps.len(), moving, stationary)?;
-    let b = pipeline.yaw_rate_bias();
-    match (b.still_windows, b.rad_s) {
-        (0, r) if r == 0.0 => writeln!(out, "yaw rate:   no bias learned (taken off before the estimator when found)")?,
-        (0, r) => writeln!(out, "yaw rate:   bias {r:+.4} rad/s learned from the most common yaw rate, taken off")?,
-        (n, r) => writeln!(out, "yaw rate:   bias {r:+.4} rad/s learned from {n} still windows, taken off")?,
-    }
+    writeln!(out, "gyro:       {} (taken off every window)", pipeline.yaw_rate_bias())?;
     writeln!(out, "input:      {}", describe_drops(&stats))?;
     out.flush()?;
     Ok(())

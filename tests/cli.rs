@@ -141,9 +141,9 @@ fn summary_reports_angle_convergence_and_drops() {
     assert!(s.contains("repeated or backwards timestamps"), "{s}");
     assert!(s.contains("1 gap over 0.2 s"), "{s}");
     // The yaw-rate bias line: this drive never stands, so any bias comes from the most common yaw rate.
-    assert!(s.lines().any(|l| l.starts_with("yaw rate:   ") && (l.contains("most common yaw rate") || l.contains("no bias learned"))), "{s}");
+    assert!(s.lines().any(|l| l.starts_with("gyro:       ") && (l.contains("most common yaw rate") || l.contains("no yaw-rate bias learned"))), "{s}");
     let off = String::from_utf8(mountnet(&["estimate", f.to_str().unwrap(), "--param", "motion.yaw_bias_mode_s=0"]).stdout).unwrap();
-    assert!(off.contains("yaw rate:   no bias learned"), "{off}");
+    assert!(off.contains("gyro:       no yaw-rate bias learned"), "{off}");
 }
 
 #[test]

@@ -89,6 +89,21 @@ fn process_pipeline_equals_in_process_estimate_with_classical_params() {
     assert_pipeline_config_reaches_the_nodes(DRIVES[0], extra, &["--vertical-correlation-steps", "16", "--vertical-min-vote", "4"], &[], "the [params.classical] keys");
 }
 
+/// `[params.motion]` reaches the infer node: with the yaw-rate bias learner's
+/// mode off, the processes equal `mountnet estimate --param
+/// motion.yaw_bias_mode_s=0` and differ from the default run; and the infer
+/// node's last log line says what bias it learned.
+#[test]
+fn process_pipeline_equals_in_process_estimate_with_motion_params() {
+    let _lock = pipeline_lock();
+    let extra = "\n[params.motion]\nyaw_bias_mode_s = 0.0\n";
+    assert_pipeline_config_reaches_the_nodes(DRIVES[0], extra, &["--param", "motion.yaw_bias_mode_s=0"], &[], "the [params.motion] key");
+    let (_, log) = run_to_end(DRIVES[0], 0.0);
+    assert!(log.lines().any(|l| l.starts_with("[infer] infer: yaw-rate bias +0.00") && l.ends_with("learned from the most common yaw rate")), "{log}");
+    let (_, log) = run_to_end_with(DRIVES[0], 0.0, extra);
+    assert!(log.contains("infer: no yaw-rate bias learned"), "{log}");
+}
+
 /// `[params.mountnet]` reaches the infer node: without the handover to the
 /// classical estimator, the processes equal `mountnet estimate
 /// --classical-handover false`, and differ from the default model's run.

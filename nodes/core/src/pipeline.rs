@@ -21,6 +21,11 @@ pub trait Stage {
     fn push(&mut self, input: &Self::In, out: &mut Vec<Self::Out>);
     /// Forget the learned alignment (a reset command); stages without one ignore it.
     fn reset_alignment(&mut self) {}
+    /// What the stage learned about its input, for the node's last log line
+    /// (not called on the hot path); none for most stages.
+    fn summary(&self) -> Option<String> {
+        None
+    }
 }
 
 impl Stage for Preprocessor {
@@ -245,6 +250,10 @@ impl Stage for InferStage {
     type Out = RawYaw;
     fn reset_alignment(&mut self) {
         self.estimator.reset();
+    }
+
+    fn summary(&self) -> Option<String> {
+        self.motion.learns_yaw_bias().then(|| self.bias.to_string())
     }
 
     fn push(&mut self, s: &LevelSample, out: &mut Vec<RawYaw>) {

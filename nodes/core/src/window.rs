@@ -322,6 +322,19 @@ impl std::fmt::Debug for YawRateBias {
     }
 }
 
+/// What was learned, for logs and summaries: "no yaw-rate bias learned", or
+/// "yaw-rate bias +0.0500 rad/s, learned from 18 still windows" (or "from
+/// the most common yaw rate").
+impl std::fmt::Display for YawRateBias {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (self.still_windows, self.rad_s) {
+            (0, r) if r == 0.0 => write!(f, "no yaw-rate bias learned"),
+            (0, r) => write!(f, "yaw-rate bias {r:+.4} rad/s, learned from the most common yaw rate"),
+            (n, r) => write!(f, "yaw-rate bias {r:+.4} rad/s, learned from {n} still windows"),
+        }
+    }
+}
+
 impl Default for YawRateBias {
     fn default() -> Self {
         YawRateBias { rad_s: 0.0, still_windows: 0, counts: [0.0; MODE_BINS], sums: [0.0; MODE_BINS], mode_s: 0.0 }

@@ -91,6 +91,9 @@ where
         }
     }
     eprintln!("{name}: stopping ({} in, {} out, {} missing by sequence, {} in {} time hole(s), {} upstream restart(s))", health.received, health.published, gaps.missing, holes.missing, holes.holes, gaps.restarts);
+    if let Some(s) = stage.summary() {
+        eprintln!("{name}: {s}");
+    }
     Ok(())
 }
 
