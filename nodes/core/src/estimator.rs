@@ -740,7 +740,11 @@ impl Candidate {
     /// of both, with a sign voted by `sigmas`; true once it has disagreed
     /// for `steps` steps in a row.
     fn disagrees(&mut self, long: Option<(f64, f64)>, cfg: &ClassicalConfig, sigmas: f64, steps: u32) -> bool {
-        let (Some((pl, vl)), Some((ps, vs, vote))) = (long.filter(|_| self.active), self.active.then(|| self.stats.estimate_with_vote(cfg)).flatten()) else {
+        let (true, Some((pl, vl))) = (self.active, long) else {
+            self.disagree = 0;
+            return false;
+        };
+        let Some((ps, vs, vote)) = self.stats.estimate_with_vote(cfg) else {
             self.disagree = 0;
             return false;
         };
