@@ -122,6 +122,14 @@ pub struct ClassicalConfig {
     /// at a time, and a fit of 1 s is often wrong (see the README, "A reset
     /// at the change").
     pub kinematic_min_s: f64,
+    /// Kinematic method: a segment whose yaw rate varies by no more than
+    /// this, rad/s (its standard deviation in the segment after the
+    /// low-pass; its RMS without `kinematic_bias`), gives no speed and no
+    /// sign, only its axis (0 = off). Below the gyro's noise floor the yaw
+    /// rate's variation is no turn: an idling engine shakes the box with a
+    /// lateral force and a yaw rate that are correlated, which the fit
+    /// would read as a speed (see the README, "The yaw-rate noise floor").
+    pub kinematic_min_yaw_std_rad_s: f64,
     /// Low-pass the samples that enter the turn, straight-axis and
     /// kinematic statistics with a causal moving average of this length,
     /// seconds (0 = off; at most 5; default 0.5).  Vehicle dynamics are
@@ -171,6 +179,7 @@ impl ClassicalConfig {
             ("kinematic_min_vote", self.kinematic_min_vote),
             ("kinematic_gate_sigmas", self.kinematic_gate_sigmas),
             ("kinematic_min_s", self.kinematic_min_s),
+            ("kinematic_min_yaw_std_rad_s", self.kinematic_min_yaw_std_rad_s),
             ("min_turning_s", self.min_turning_s),
             ("turns_alone_min_turning_s", self.turns_alone_min_turning_s),
         ];
@@ -237,6 +246,7 @@ impl Default for ClassicalConfig {
             kinematic_gate_sigmas: 5.0,
             kinematic_bias: true,
             kinematic_min_s: 5.0,
+            kinematic_min_yaw_std_rad_s: 0.003,
             lowpass_s: 0.5,
             min_turning_s: 8.0,
             turns_alone_min_turning_s: 15.0,
@@ -267,8 +277,8 @@ struct Stats {
 
 impl Stats {
     /// Add the fresh samples of a window and their band-passed (a_z, ω_x, ω_y).
-    /// `kin_segment`: samples per kinematic segment, or none when the kinematic fit is not used.
-    fn add(&mut self, fresh: &[[f32; 6]], band: &[[f64; 3]], memory_s: f64, straight: f64, kin_segment: Option<usize>, kin_bias: bool) {
+    /// `kin`: the kinematic fit's settings, or none when it is not used.
+    fn add(&mut self, fresh: &[[f32; 6]], band: &[[f64; 3]], memory_s: f64, straight: f64, kin: Option<KinematicParams>) {
         let lambda = (-(fresh.len() as f64 * 0.05) / memory_s).exp();
         for v in self.c.iter_mut().chain(&mut self.m).chain(&mut self.s1).chain(&mut self.s2).chain(&mut self.v).chain(&mut self.vm) {
             *v *= lambda;
@@ -289,8 +299,8 @@ impl Stats {
             let (ax, ay, wz) = (s[0] as f64, s[1] as f64, s[5] as f64);
             self.c[0] += ax * wz;
             self.c[1] += ay * wz;
-            if let Some(seg) = kin_segment {
-                self.kin.push(ax, ay, wz, seg, kin_bias);
+            if let Some(params) = kin {
+                self.kin.push(ax, ay, wz, params);
             }
             let w2 = wz * wz;
             self.m[0] += w2 * ax * ax;
@@ -454,8 +464,29 @@ struct Kinematic {
     g: [f64; 6],
     g_sum: [f64; 3],
     a_sum: [f64; 2],
+    /// The settings of the last sample.
+    params: KinematicParams,
+}
+
+/// The kinematic fit's settings, from [`ClassicalConfig`].
+#[derive(Clone, Copy, Debug, Default)]
+struct KinematicParams {
+    /// Samples per segment.
+    segment: usize,
     /// Whether each segment has its own lateral bias.
     bias: bool,
+    /// The least yaw-rate variance (rad²/s²) for a segment's speed.
+    min_yaw_var: f64,
+}
+
+impl KinematicParams {
+    fn of(cfg: &ClassicalConfig) -> Self {
+        KinematicParams {
+            segment: (cfg.kinematic_segment_s * OUTPUT_RATE_HZ).round() as usize,
+            bias: cfg.kinematic_bias,
+            min_yaw_var: cfg.kinematic_min_yaw_std_rad_s.powi(2),
+        }
+    }
 }
 
 impl Kinematic {
@@ -471,8 +502,8 @@ impl Kinematic {
     }
 
     /// One levelled sample; `segment` samples close a segment.
-    fn push(&mut self, ax: f64, ay: f64, wz: f64, segment: usize, bias: bool) {
-        self.bias = bias;
+    fn push(&mut self, ax: f64, ay: f64, wz: f64, params: KinematicParams) {
+        self.params = params;
         self.a[0] += ax * Self::DT;
         self.a[1] += ay * Self::DT;
         let g = [ay - wz * self.a[0], -ax - wz * self.a[1], -wz];
@@ -486,7 +517,7 @@ impl Kinematic {
         self.a_sum[0] += self.a[0];
         self.a_sum[1] += self.a[1];
         self.len += 1;
-        if self.len >= segment.max(2) {
+        if self.len >= params.segment.max(2) {
             self.close();
         }
     }
@@ -501,14 +532,17 @@ impl Kinematic {
         }
         let n = self.len as f64;
         let mean_a = [self.a_sum[0] / n, self.a_sum[1] / n];
-        if self.bias {
+        // Yaw-rate variation at or below the noise floor carries no speed.
+        let floor = 1e-12_f64.max(n * self.params.min_yaw_var);
+        if self.params.bias {
             // Nuisance block [[g22, g23], [g23, g33]] for (s₀, c); g·3 = −Σ g·.
             let ([s0, s1, s2], g33) = (self.g_sum, n);
             let (g03, g13, g23) = (-s0, -s1, -s2);
             let w = g22 - g23 * g23 / g33;
-            if w <= 1e-12 {
-                // The yaw rate is constant in the segment: s₀ and c are one
-                // unknown, eliminated together as c; no speed information.
+            if w <= floor {
+                // The yaw rate is constant in the segment (within the noise
+                // floor): s₀ and c are one unknown, eliminated together as
+                // c; no speed information.
                 return ([g00 - g03 * g03 / g33, g01 - g03 * g13 / g33, g11 - g13 * g13 / g33], [0.0; 2], 0.0);
             }
             let det = g22 * g33 - g23 * g23;
@@ -518,7 +552,7 @@ impl Kinematic {
             let q = [g00 - (g02 * k0[0] + g03 * k1[0]), g01 - (g02 * k0[1] + g03 * k1[1]), g11 - (g12 * k0[1] + g13 * k1[1])];
             return (q, [w * (mean_a[0] - k0[0]), w * (mean_a[1] - k0[1])], w);
         }
-        if g22 <= 1e-12 {
+        if g22 <= floor {
             return ([g00, g01, g11], [0.0; 2], 0.0);
         }
         let q = [g00 - g02 * g02 / g22, g01 - g02 * g12 / g22, g11 - g12 * g12 / g22];
@@ -849,7 +883,7 @@ impl Estimator for Classical {
             self.schedule_restart(window.fresh().len() as f64 / OUTPUT_RATE_HZ);
             let fresh = if self.cfg.lowpass_s > 0.0 { lowpass(window, self.cfg.lowpass_s, &mut self.lowpassed) } else { window.fresh() };
             let band = &self.band_out[..n];
-            let seg = (self.cfg.method != ClassicalMethod::Turns).then(|| (self.cfg.kinematic_segment_s * OUTPUT_RATE_HZ).round() as usize);
+            let kin = (self.cfg.method != ClassicalMethod::Turns).then(|| KinematicParams::of(&self.cfg));
             let gap = self.segment != Some(window.segment);
             // A gap in the data: the integrated speed starts again.
             self.segment = Some(window.segment);
@@ -858,7 +892,7 @@ impl Estimator for Classical {
                 if gap {
                     s.kin.close();
                 }
-                s.add(fresh, band, memory_s, cfg.straight_rad_s, seg, cfg.kinematic_bias);
+                s.add(fresh, band, memory_s, cfg.straight_rad_s, kin);
             };
             add(&mut self.long, cfg.memory_s);
             if self.short.active {

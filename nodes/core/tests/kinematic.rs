@@ -112,6 +112,44 @@ fn the_lowpass_keeps_an_idling_engine_from_turning_the_estimate_round() {
     }
 }
 
+/// Levelled 20 Hz samples of an idle whose shake survives the low-pass, the
+/// sensor turned by `psi_deg`: a slow 0.6 Hz rocking with a lateral force of
+/// 0.03 m/s² and a yaw rate of 0.003 rad/s in anti-phase (what −10 m/s would
+/// give: the data of the opposite mounting), plus white noise. After the
+/// 0.5 s average its yaw rate varies by about 0.002 rad/s, below the
+/// default `kinematic_min_yaw_std_rad_s` (0.003); the NEU test drive's first
+/// 12 s, standing, show 0.0032 rad/s and made the kinematic fit read a
+/// speed of 9–10 m/s.
+fn slow_idling(psi_deg: f64, seed: u64, samples: usize) -> Vec<[f32; 6]> {
+    let (sp, cp) = psi_deg.to_radians().sin_cos();
+    let left = [-sp, cp];
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut noise = |s: f64| s * (rng.gen::<f64>() - 0.5) * 12f64.sqrt();
+    (0..samples)
+        .map(|i| {
+            let rock = (2.0 * std::f64::consts::PI * 0.6 * i as f64 * 0.05).sin();
+            let lat = -0.03 * rock;
+            [(lat * left[0] + noise(0.02)) as f32, (lat * left[1] + noise(0.02)) as f32, noise(0.2) as f32, noise(0.005) as f32, noise(0.005) as f32, (0.003 * rock + noise(0.001)) as f32]
+        })
+        .collect()
+}
+
+#[test]
+fn a_yaw_rate_below_the_noise_floor_gives_the_kinematic_fit_no_speed() {
+    for (i, psi) in [-100.0, 30.0, 160.0].into_iter().enumerate() {
+        let idle = slow_idling(psi, 30 + i as u64, 600);
+        let with = |floor| run(ClassicalConfig { kinematic_min_yaw_std_rad_s: floor, ..ClassicalConfig::default() }, &idle);
+        assert_eq!(with(ClassicalConfig::default().kinematic_min_yaw_std_rad_s), None, "ψ = {psi}°: the idle gave an estimate");
+        let off = with(0.0).unwrap_or_else(|| panic!("ψ = {psi}°: no estimate without the floor: the idle does not exercise it"));
+        assert!(angle_diff_deg(off, psi).abs() > 90.0, "ψ = {psi}°: {off:.1}° without the floor: the idle should read as the opposite mounting");
+        // Driving after the idle, the estimate comes.
+        let mut drive = idle.clone();
+        drive.extend(accelerating_curves_for(psi, 40 + i as u64, 1200));
+        let est = run(ClassicalConfig::default(), &drive).unwrap_or_else(|| panic!("ψ = {psi}°: no estimate after the drive"));
+        assert!(angle_diff_deg(est, psi).abs() < 5.0, "ψ = {psi}°: {est:.1}° after the idle and the drive");
+    }
+}
+
 /// White sensor noise on every channel (20 Hz, levelled), nothing else.
 fn noise_only(seed: u64, samples: usize) -> Vec<[f32; 6]> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
