@@ -86,15 +86,33 @@ fn kinematic_fit_gives_no_sign_without_turns() {
 /// white noise. The shaking passes the motion detector (as on the NEU drive
 /// shrirag10, whose idle shows 0.06 rad/s and 0.6 m/s² RMS).
 fn idling(psi_deg: f64, seed: u64, samples: usize) -> Vec<[f32; 6]> {
+    shaking(psi_deg, seed, samples, Shake { hz: 5.0, phase: 0.3, lat: 0.6, yaw: 0.06, lat_noise: 0.1, yaw_noise: 0.003 })
+}
+
+/// A standing car's shake: a sine of `hz` with a lateral force of `lat`
+/// m/s² and a yaw rate of `yaw` rad/s in anti-phase, and the white noise of
+/// each (σ).
+struct Shake {
+    hz: f64,
+    phase: f64,
+    lat: f64,
+    yaw: f64,
+    lat_noise: f64,
+    yaw_noise: f64,
+}
+
+/// Levelled 20 Hz samples of a standing car that shakes, the sensor turned
+/// by `psi_deg`.
+fn shaking(psi_deg: f64, seed: u64, samples: usize, k: Shake) -> Vec<[f32; 6]> {
     let (sp, cp) = psi_deg.to_radians().sin_cos();
     let left = [-sp, cp];
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut noise = |s: f64| s * (rng.gen::<f64>() - 0.5) * 12f64.sqrt();
     (0..samples)
         .map(|i| {
-            let shake = (2.0 * std::f64::consts::PI * 5.0 * i as f64 * 0.05 + 0.3).sin();
-            let lat = -0.6 * shake;
-            [(lat * left[0] + noise(0.1)) as f32, (lat * left[1] + noise(0.1)) as f32, noise(0.2) as f32, noise(0.005) as f32, noise(0.005) as f32, (0.06 * shake + noise(0.003)) as f32]
+            let shake = (2.0 * std::f64::consts::PI * k.hz * i as f64 * 0.05 + k.phase).sin();
+            let lat = -k.lat * shake;
+            [(lat * left[0] + noise(k.lat_noise)) as f32, (lat * left[1] + noise(k.lat_noise)) as f32, noise(0.2) as f32, noise(0.005) as f32, noise(0.005) as f32, (k.yaw * shake + noise(k.yaw_noise)) as f32]
         })
         .collect()
 }
@@ -121,17 +139,7 @@ fn the_lowpass_keeps_an_idling_engine_from_turning_the_estimate_round() {
 /// 12 s, standing, show 0.0032 rad/s and made the kinematic fit read a
 /// speed of 9–10 m/s.
 fn slow_idling(psi_deg: f64, seed: u64, samples: usize) -> Vec<[f32; 6]> {
-    let (sp, cp) = psi_deg.to_radians().sin_cos();
-    let left = [-sp, cp];
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut noise = |s: f64| s * (rng.gen::<f64>() - 0.5) * 12f64.sqrt();
-    (0..samples)
-        .map(|i| {
-            let rock = (2.0 * std::f64::consts::PI * 0.6 * i as f64 * 0.05).sin();
-            let lat = -0.03 * rock;
-            [(lat * left[0] + noise(0.02)) as f32, (lat * left[1] + noise(0.02)) as f32, noise(0.2) as f32, noise(0.005) as f32, noise(0.005) as f32, (0.003 * rock + noise(0.001)) as f32]
-        })
-        .collect()
+    shaking(psi_deg, seed, samples, Shake { hz: 0.6, phase: 0.0, lat: 0.03, yaw: 0.003, lat_noise: 0.02, yaw_noise: 0.001 })
 }
 
 #[test]
