@@ -5,9 +5,13 @@ Runs the `motion_study` example of mountnet-core over the train and val drives o
 models/split.json (never the test drives) and prints, for the shipped raw detector
 and for 0.5 s moving-average variants, the share of moving windows (speed above
 1.5 m/s throughout) flagged moving and of stationary windows (speed below 0.3 m/s
-throughout) flagged moving. The speed only labels windows here; no estimator reads it.
+throughout) flagged moving. Then the percentiles of the windows' yaw-rate
+standard deviation after the 0.5 s moving average, standing and moving, and per
+drive for the standing windows that the shipped detector flags moving: what
+`classical.kinematic_min_yaw_std_rad_s` compares (README, "The yaw-rate noise
+floor"). The speed only labels windows here; no estimator reads it.
 
-Usage: python3 scripts/motion_study.py [DATA_DIR]   (default ../shared/data)
+Usage: python3 scripts/motion_study.py [DATA_DIR] [SUBSETS]   (default ../shared/data train,val)
 Needs: cargo build --release -p mountnet-core --example motion_study
 """
 import csv
@@ -19,11 +23,12 @@ import subprocess
 import sys
 
 data = sys.argv[1] if len(sys.argv) > 1 else "../shared/data"
+subsets = (sys.argv[2] if len(sys.argv) > 2 else "train,val").split(",")
 split = json.load(open("models/split.json"))
-names = set(split["train"] + split["val"])
+names = {n for k in subsets for n in split[k]}
 files = sorted(f for f in glob.glob(os.path.join(data, "*", "*.csv")) if os.path.basename(f)[:-4] in names)
 if not files:
-    sys.exit(f"motion_study: no train or val drive found under {data}")
+    sys.exit(f"motion_study: no drive of {','.join(subsets)} found under {data}")
 exe = "target/release/examples/motion_study"
 if not os.path.exists(exe):
     sys.exit(f"motion_study: {exe} is missing; run cargo build --release -p mountnet-core --example motion_study")
@@ -48,3 +53,19 @@ variants += [(f"0.5 s average, {g} rad/s, {a} m/s2", "lp_gyro_rms", "lp_acc_h_st
 for label, kg, ka, g, a in variants:
     f = lambda r: r[kg] > g or r[ka] > a
     print(f"{label:38s} {share(moving, f):10.2f} %            {share(stationary, f):6.1f} %")
+
+
+def percentiles(v, qs=(1, 5, 10, 50, 90, 95, 99)):
+    v = sorted(v)
+    return " ".join(f"{v[min(len(v) - 1, int(q / 100 * len(v)))]:.4f}" for q in qs) if v else "-"
+
+
+print("\nyaw-rate std after the 0.5 s average, rad/s, percentiles 1/5/10/50/90/95/99 (max)")
+for label, rs in (("stationary", stationary), ("moving", moving)):
+    v = [r["lp_yaw_std"] for r in rs]
+    print(f"{label:10s} {percentiles(v)} ({max(v, default=0):.4f})")
+shipped = lambda r: r["gyro_rms"] > 0.02 or r["acc_h_std"] > 0.12
+for name in sorted({r["drive"] for r in stationary}):
+    v = [r["lp_yaw_std"] for r in stationary if r["drive"] == name and shipped(r)]
+    if v:
+        print(f"  {name}: {len(v)} stationary windows flagged moving, yaw-rate std median {percentiles(v, (50,))}, max {max(v):.4f}")

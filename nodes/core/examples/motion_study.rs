@@ -1,5 +1,8 @@
 //! Motion-detector study: for every full window of the given drives, the
-//! window's motion statistics and the GNSS reference speed over it.
+//! window's motion statistics, the standard deviation of its yaw rate after
+//! the classical estimator's 0.5 s moving average (what
+//! `classical.kinematic_min_yaw_std_rad_s` compares; a window is as long as
+//! a kinematic segment), and the GNSS reference speed over it.
 //!
 //! `cargo run --release -p mountnet-core --example motion_study -- DRIVE.csv… > motion.csv`
 //!
@@ -10,12 +13,12 @@ use std::io::Write;
 
 use mountnet_core::csv_reader::{read_csv, CsvOptions};
 use mountnet_core::preprocess::{PreprocessConfig, Preprocessor};
-use mountnet_core::window::{Motion, Step, Windower};
+use mountnet_core::window::{moving_average, Motion, Step, Windower, WINDOW_LEN};
 
 fn main() {
     let mut stdout = std::io::stdout().lock();
     // A closed pipe (`| head`) ends the study quietly.
-    if writeln!(stdout, "drive,t_s,gyro_rms,acc_h_std,lp_gyro_rms,lp_acc_h_std,speed_min,speed_max").is_err() {
+    if writeln!(stdout, "drive,t_s,gyro_rms,acc_h_std,lp_gyro_rms,lp_acc_h_std,lp_yaw_std,speed_min,speed_max").is_err() {
         return;
     }
     for path in std::env::args().skip(1) {
@@ -30,6 +33,7 @@ fn main() {
         let mut pre = Preprocessor::new(PreprocessConfig::default());
         let mut win = Windower::new();
         let mut out = Vec::new();
+        let mut averaged = [[0.0f32; 6]; WINDOW_LEN];
         let t0 = drive.samples.first().map(|s| s.t_ns).unwrap_or(0);
         // Speed by time (the samples are mostly in order; sort a copy).
         let mut sp: Vec<(u64, f32)> = drive.samples.iter().zip(&drive.speed).map(|(s, v)| (s.t_ns, *v)).collect();
@@ -44,6 +48,7 @@ fn main() {
                 let w = win.window();
                 let m = Motion::of(w);
                 let lp = Motion::of_lowpassed(w, 10);
+                let yaw_std = std_dev(moving_average(&w.data, 10, 9, &mut averaged).iter().map(|s| s[5] as f64));
                 let (t1, t0w) = (w.t_ns, w.t_ns.saturating_sub(5_000_000_000));
                 let lo = sp.partition_point(|p| p.0 < t0w);
                 let hi = sp.partition_point(|p| p.0 <= t1);
@@ -55,10 +60,17 @@ fn main() {
                     }
                 }
                 let t = (w.t_ns - t0) as f64 * 1e-9;
-                if writeln!(stdout, "{name},{t:.2},{:.5},{:.5},{:.5},{:.5},{mn},{mx}", m.gyro_rms, m.acc_h_std, lp.gyro_rms, lp.acc_h_std).is_err() {
+                if writeln!(stdout, "{name},{t:.2},{:.5},{:.5},{:.5},{:.5},{yaw_std:.5},{mn},{mx}", m.gyro_rms, m.acc_h_std, lp.gyro_rms, lp.acc_h_std).is_err() {
                     return;
                 }
             }
         }
     }
+}
+
+/// Standard deviation of the values.
+fn std_dev(v: impl Iterator<Item = f64> + Clone) -> f64 {
+    let n = v.clone().count().max(1) as f64;
+    let mean = v.clone().sum::<f64>() / n;
+    (v.map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt()
 }

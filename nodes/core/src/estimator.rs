@@ -934,6 +934,7 @@ mod tests {
         assert!(bad(ClassicalConfig { change_restarts: 0, ..Default::default() }).starts_with("classical.change_restarts = 0: must be from 1 to 8"));
         assert!(bad(ClassicalConfig { change_restarts: 9, ..Default::default() }).starts_with("classical.change_restarts = 9"));
         assert!(bad(ClassicalConfig { change_restart_s: -1.0, ..Default::default() }).starts_with("classical.change_restart_s = -1"));
+        assert_eq!(bad(ClassicalConfig { kinematic_min_yaw_std_rad_s: -1.0, ..Default::default() }), "classical.kinematic_min_yaw_std_rad_s = -1: must be a number, 0 or more");
         // 0 turns either detector off.
         assert_eq!(ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..Default::default() }.check(), Ok(()));
     }
