@@ -229,6 +229,17 @@ fn recording_a_replay_keeps_every_message_of_every_edge() {
         }
     }
 
+    // The raw outputs carry the yaw-rate bias taken off their windows: the
+    // last one is what the infer node's last log line names (learned on this
+    // drive from the most common yaw rate), and it is 0 before it is learned.
+    let bias = v["yaw_rate_bias"].as_array().unwrap();
+    assert_eq!(bias.len(), 174);
+    let line = log.lines().find(|l| l.contains("infer: yaw-rate bias ")).unwrap_or_else(|| panic!("the infer node named no bias:\n{log}"));
+    let logged: f64 = line.split("yaw-rate bias ").nth(1).and_then(|r| r.split(' ').next()).and_then(|x| x.parse().ok()).unwrap_or_else(|| panic!("{line}"));
+    let last = bias.last().and_then(|b| b.as_f64()).unwrap();
+    assert!(logged != 0.0 && (last - logged).abs() <= 0.00005 + 1e-9, "last /yaw/raw yaw_rate_bias {last}, the infer node logged {line}");
+    assert_eq!(bias[0].as_f64(), Some(0.0), "the first window cannot have learned a bias");
+
     // The recording is also a drive: its /imu/raw samples are the replayed ones.
     let original = read_drive(&root().join(DRIVE), &CsvOptions::default()).unwrap();
     let recorded = read_drive_mcap_report(&file).unwrap();

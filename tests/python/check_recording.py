@@ -41,7 +41,7 @@ def fail(msg):
 
 def main(path):
     topics, metadata, validators = {}, {}, {}
-    yaw_deg, state_name = [], []
+    yaw_deg, state_name, yaw_rate_bias = [], [], []
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -86,6 +86,8 @@ def main(path):
             if t == "/yaw/estimate":
                 yaw_deg.append(m["yaw_deg"])
                 state_name.append(m["state_name"])
+            elif t == "/yaw/raw":
+                yaw_rate_bias.append(m.get("yaw_rate_bias"))
         for md in reader.iter_metadata():
             metadata[md.name] = dict(md.metadata)
     print(json.dumps({
@@ -94,6 +96,7 @@ def main(path):
         "metadata": metadata,
         "yaw_deg": yaw_deg,
         "state_name": state_name,
+        "yaw_rate_bias": yaw_rate_bias,
         "validated_with": "jsonschema" if jsonschema is not None else "required keys",
     }))
 

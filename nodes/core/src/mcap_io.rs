@@ -574,7 +574,8 @@ pub const YAW_RAW_SCHEMA: &str = r#"{
     "confidence": { "type": ["number", "null"], "description": "Confidence in [0, 1]" },
     "roll": { "type": ["number", "null"], "description": "Roll from levelling at the window's end, rad" },
     "pitch": { "type": ["number", "null"], "description": "Pitch from levelling at the window's end, rad" },
-    "flags": { "type": "integer", "minimum": 0, "description": "Bit flags: 1 = valid, 2 = moving, 4 = full window, 8 = re-mount declared (the smoother restarted), 16 = the confidence is about an accumulated estimate (published as it is)" }
+    "flags": { "type": "integer", "minimum": 0, "description": "Bit flags: 1 = valid, 2 = moving, 4 = full window, 8 = re-mount declared (the smoother restarted), 16 = the confidence is about an accumulated estimate (published as it is)" },
+    "yaw_rate_bias": { "type": ["number", "null"], "description": "Yaw-rate bias taken off the window's vertical rate before the estimator saw it, rad/s (0 until one is learned; absent before stop 16)" }
   },
   "required": ["t_ns", "seq", "yaw_rad", "vector", "confidence", "roll", "pitch", "flags"]
 }"#;

@@ -100,6 +100,12 @@ pub struct RawYaw {
     pub pitch: f32,
     /// Bit flags, see `RAW_FLAG_*`.
     pub flags: u32,
+    /// The yaw-rate bias taken off this window's vertical rate before the
+    /// estimator saw it, rad/s: learned while standing or from the most
+    /// common yaw rate (0 until one is learned, or with the learner off).
+    /// Recordings made before stop 16 lack it and read as 0.
+    #[serde(default)]
+    pub yaw_rate_bias: f32,
 }
 
 impl RawYaw {

@@ -265,6 +265,7 @@ impl Stage for InferStage {
             if self.motion.learns_yaw_bias() {
                 self.bias.learn(w, &self.motion);
                 w = self.bias.remove(w, &mut self.unbiased);
+                raw.yaw_rate_bias = self.bias.rad_s as f32;
             }
             let moving = self.motion.moving(w);
             let ev = self.estimator.update(w, moving);

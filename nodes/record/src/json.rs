@@ -42,11 +42,23 @@ pub struct RawYawJson {
     roll: f32,
     pitch: f32,
     flags: u32,
+    yaw_rate_bias: f32,
 }
 
 impl From<&RawYaw> for RawYawJson {
     fn from(m: &RawYaw) -> Self {
-        RawYawJson { t_ns: m.t_ns, seq: m.seq, yaw_rad: m.yaw_rad, vector: m.vector, axis: m.axis, confidence: m.confidence, roll: m.roll, pitch: m.pitch, flags: m.flags }
+        RawYawJson {
+            t_ns: m.t_ns,
+            seq: m.seq,
+            yaw_rad: m.yaw_rad,
+            vector: m.vector,
+            axis: m.axis,
+            confidence: m.confidence,
+            roll: m.roll,
+            pitch: m.pitch,
+            flags: m.flags,
+            yaw_rate_bias: m.yaw_rate_bias,
+        }
     }
 }
 
