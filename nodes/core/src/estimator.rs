@@ -501,7 +501,7 @@ impl Kinematic {
         self.n *= lambda;
     }
 
-    /// One levelled sample; `segment` samples close a segment.
+    /// One levelled sample; `params.segment` samples close a segment.
     fn push(&mut self, ax: f64, ay: f64, wz: f64, params: KinematicParams) {
         self.params = params;
         self.a[0] += ax * Self::DT;
