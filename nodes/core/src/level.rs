@@ -12,7 +12,7 @@ use nalgebra::Vector3;
 
 /// Parameters of the leveller.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct LevelConfig {
     /// Steady-state time constant of the accelerometer correction, seconds.
     pub tau_s: f64,
@@ -21,11 +21,33 @@ pub struct LevelConfig {
     /// After a gap longer than this the start-up gain restarts (a re-mount
     /// may have happened unseen), seconds.
     pub restart_gap_s: f64,
+    /// Memory of the horizontal gyro-bias estimate, seconds (0 = off): a car
+    /// cannot keep rotating about a horizontal axis (its roll and pitch are
+    /// bounded), so the mean of the angular rate perpendicular to up is the
+    /// gyro's bias there. Without it only the slow integral term learns that
+    /// bias, and a MEMS turn-on bias of 0.01 rad/s tilts the levelled frame
+    /// by degrees for minutes (see the README, "A horizontal gyro bias").
+    pub bias_memory_s: f64,
+}
+
+impl LevelConfig {
+    /// Check the values: a one-line error naming the key (`preprocess.level.…`).
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.tau_s.is_finite() && self.tau_s > 0.0) {
+            return Err(format!("preprocess.level.tau_s = {}: must be a number above 0", self.tau_s));
+        }
+        for (key, v) in [("max_bias_rad_s", self.max_bias_rad_s), ("restart_gap_s", self.restart_gap_s), ("bias_memory_s", self.bias_memory_s)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("preprocess.level.{key} = {v}: must be a number, 0 or more"));
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for LevelConfig {
     fn default() -> Self {
-        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05, restart_gap_s: 5.0 }
+        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05, restart_gap_s: 5.0, bias_memory_s: 0.0 }
     }
 }
 
@@ -103,6 +125,12 @@ impl Leveler {
             let up = self.up + self.up.cross(&w_eff) * dt;
             self.up = up.normalize();
             self.bias -= e * (ki * dt);
+            if self.cfg.bias_memory_s > 0.0 {
+                // The running mean at first, then exponential forgetting.
+                let r = w - self.bias;
+                let k = dt / (self.elapsed + 1.0).min(self.cfg.bias_memory_s);
+                self.bias += (r - self.up * self.up.dot(&r)) * k.min(1.0);
+            }
             let bn = self.bias.norm();
             if bn > self.cfg.max_bias_rad_s {
                 self.bias *= self.cfg.max_bias_rad_s / bn;
@@ -162,6 +190,41 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_horizontal_gyro_bias_is_learned_with_bias_memory_s() {
+        // Two minutes at rest, level, with a MEMS turn-on bias on x and a
+        // yaw rate on z: the slow integral term alone leaves the levelled
+        // frame tilted by degrees; the horizontal mean learns the bias.
+        let run = |bias_memory_s: f64| {
+            let mut lv = Leveler::new(LevelConfig { bias_memory_s, ..LevelConfig::default() });
+            let mut out = Levelled::default();
+            for _ in 0..2400 {
+                out = lv.update([0.0, 0.0, 9.8], [0.01, 0.0, 0.1], 0.05);
+            }
+            (lv.up().angle(&Vector3::z()).to_degrees(), lv.gyro_bias(), out)
+        };
+        let (tilt_off, _, _) = run(0.0);
+        let (tilt_on, bias, out) = run(10.0);
+        assert!(tilt_off > 5.0, "without the horizontal mean the tilt is only {tilt_off:.2}°: the test does not exercise it");
+        assert!(tilt_on < 0.5, "tilt {tilt_on:.2}° with bias_memory_s = 10");
+        assert!((bias.x - 0.01).abs() < 5e-4 && bias.y.abs() < 5e-4, "learned {bias:?}");
+        // The vertical rate is not a bias here: it passes.
+        assert!((out.gyro[2] - 0.1).abs() < 1e-3, "levelled yaw rate {}", out.gyro[2]);
+    }
+
+    #[test]
+    fn a_partial_level_table_keeps_the_other_defaults() {
+        let cfg: crate::pipeline::PipelineConfig = serde_json::from_str(r#"{"preprocess": {"level": {"bias_memory_s": 10.0}}}"#).unwrap();
+        assert_eq!(cfg.preprocess.level, LevelConfig { bias_memory_s: 10.0, ..LevelConfig::default() });
+    }
+
+    #[test]
+    fn check_names_the_bad_key() {
+        assert_eq!(LevelConfig::default().check(), Ok(()));
+        assert_eq!(LevelConfig { bias_memory_s: -1.0, ..LevelConfig::default() }.check(), Err("preprocess.level.bias_memory_s = -1: must be a number, 0 or more".into()));
+        assert!(LevelConfig { tau_s: 0.0, ..LevelConfig::default() }.check().unwrap_err().starts_with("preprocess.level.tau_s = 0"));
     }
 
     #[test]

@@ -164,8 +164,9 @@ impl MountnetConfig {
 
 impl PipelineConfig {
     /// Check every stage's parameter ranges; the error names the parameter
-    /// (`classical.…`, `motion.…` or `mountnet.…`).
+    /// (`classical.…`, `motion.…`, `preprocess.level.…` or `mountnet.…`).
     pub fn check(&self) -> Result<(), String> {
+        self.preprocess.level.check()?;
         self.classical.check()?;
         self.motion.check()?;
         self.mountnet.check()

@@ -7,16 +7,42 @@
 //! [`mountnet_model::synth`] (default settings, seeds 0..DRIVES, default 30;
 //! 300 s each, mounting yaw 0, a turn-on gyro bias of up to 0.01 rad/s with a
 //! random walk, a residual tilt of up to 3°, scale errors), preprocessed as
-//! the pipeline does and stepped through [`Classical`] window by window. For
+//! the pipeline does and run through its inference stage with [`Classical`]
+//! (yaw-rate bias learner and motion detector included). For
 //! each detector setting it prints the drives with a declared re-mount, the
 //! declarations in all, and the mean |final raw estimate| (the true mounting
 //! is 0). The settings are the README's ("Faster re-mount detection").
 
-use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator};
-use mountnet_core::pipeline::PipelineConfig;
-use mountnet_core::window::{Window, STEP_LEN, WINDOW_LEN};
-use mountnet_model::dataset::track_from_samples;
+use mountnet_core::estimator::{Classical, ClassicalConfig};
+use mountnet_core::message::RAW_FLAG_REMOUNT;
+use mountnet_core::pipeline::{InferStage, PipelineConfig, Stage};
+use mountnet_core::preprocess::Preprocessor;
 use mountnet_model::synth::{synth_drive, SynthConfig};
+
+/// One drive through the pipeline's preprocessing and inference stages with
+/// `cfg` (and the leveller's `bias_memory_s`): the re-mounts declared and
+/// |final raw estimate|, degrees.
+fn run(samples: &[mountnet_core::message::ImuSample], cfg: ClassicalConfig, level_bias_memory_s: f64) -> (usize, f64) {
+    let mut pc = PipelineConfig::default();
+    pc.preprocess.level.bias_memory_s = level_bias_memory_s;
+    let mut pre = Preprocessor::new(pc.preprocess);
+    let mut infer = InferStage::new(Box::new(Classical::new(cfg)), pc.motion);
+    let (mut levelled, mut raw) = (Vec::new(), Vec::new());
+    let (mut declared, mut last) = (0, None);
+    for s in samples {
+        levelled.clear();
+        pre.push(s, &mut levelled);
+        for l in &levelled {
+            raw.clear();
+            infer.push(l, &mut raw);
+            for r in &raw {
+                declared += (r.flags & RAW_FLAG_REMOUNT != 0) as usize;
+                last = r.is_valid().then_some(r.yaw_rad).or(last);
+            }
+        }
+    }
+    (declared, last.map_or(180.0, |y| (y as f64).to_degrees().abs()))
+}
 
 fn main() {
     let drives: u64 = match std::env::args().nth(1).map(|a| a.parse()) {
@@ -30,35 +56,24 @@ fn main() {
     let default = ClassicalConfig::default();
     let fast = ClassicalConfig { change_memory_s: 5.0, change_steps: 3, change_restart_s: 5.0, ..default };
     let settings = [
-        ("default (short-term 20 s, 12 steps)", default),
-        ("fast preset (short-term 5 s, 3 steps, restarts every 5 s)", fast),
-        ("restarts every 5 s alone", ClassicalConfig { change_memory_s: 0.0, ..fast }),
-        ("short-term 5 s, 3 steps alone", ClassicalConfig { change_restart_s: 0.0, ..fast }),
-        ("default, no yaw-rate noise floor", ClassicalConfig { kinematic_min_yaw_std_rad_s: 0.0, ..default }),
-        ("fast preset, no yaw-rate noise floor", ClassicalConfig { kinematic_min_yaw_std_rad_s: 0.0, ..fast }),
-        ("no re-mount detection", ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..default }),
+        ("default (short-term 20 s, 12 steps)", default, 0.0),
+        ("fast preset (short-term 5 s, 3 steps, restarts every 5 s)", fast, 0.0),
+        ("restarts every 5 s alone", ClassicalConfig { change_memory_s: 0.0, ..fast }, 0.0),
+        ("short-term 5 s, 3 steps alone", ClassicalConfig { change_restart_s: 0.0, ..fast }, 0.0),
+        ("default, no yaw-rate noise floor", ClassicalConfig { kinematic_min_yaw_std_rad_s: 0.0, ..default }, 0.0),
+        ("no re-mount detection", ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..default }, 0.0),
+        ("default, horizontal gyro-bias memory 10 s", default, 10.0),
+        ("fast preset, horizontal gyro-bias memory 10 s", fast, 10.0),
+        ("no re-mount detection, horizontal gyro-bias memory 10 s", ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..default }, 10.0),
     ];
-    let pc = PipelineConfig::default();
-    let tracks: Vec<_> = (0..drives).map(|seed| track_from_samples("synth", 0.0, 1.0, &synth_drive(&SynthConfig::default(), seed).samples, pc.preprocess, &pc.motion)).collect();
-    println!("{drives} synthetic drives of 300 s, mounting 0");
+    let drives: Vec<_> = (0..drives).map(|seed| synth_drive(&SynthConfig::default(), seed).samples).collect();
+    println!("{} synthetic drives of 300 s, mounting 0", drives.len());
     println!("{:58} {:>16} {:>13} {:>13}", "detector", "drives with one", "declarations", "mean |final|");
-    for (name, cfg) in settings {
-        let (mut with, mut total, mut err) = (0, 0, 0.0);
-        for t in &tracks {
-            let mut est = Classical::new(cfg);
-            let (mut declared, mut last) = (0, None);
-            for seg in 0..t.segments.len() {
-                for start in (0..t.segments[seg].len().saturating_sub(WINDOW_LEN)).step_by(STEP_LEN) {
-                    let w = Window { data: t.window(seg, start), new_samples: if start == 0 { WINDOW_LEN } else { STEP_LEN }, segment: seg as u32, ..Window::default() };
-                    let e = est.update(&w, pc.motion.moving(&w));
-                    declared += e.remount as usize;
-                    last = e.yaw_rad.or(last);
-                }
-            }
-            with += (declared > 0) as usize;
-            total += declared;
-            err += last.map_or(180.0, |y| y.to_degrees().abs());
-        }
-        println!("{name:58} {with:>10} of {:<3} {total:>13} {:>12.2}°", tracks.len(), err / tracks.len() as f64);
+    for (name, cfg, level_bias_memory_s) in settings {
+        let runs: Vec<_> = drives.iter().map(|d| run(d, cfg, level_bias_memory_s)).collect();
+        let with = runs.iter().filter(|r| r.0 > 0).count();
+        let total: usize = runs.iter().map(|r| r.0).sum();
+        let err = runs.iter().map(|r| r.1).sum::<f64>() / runs.len() as f64;
+        println!("{name:58} {with:>10} of {:<3} {total:>13} {err:>12.2}°", runs.len());
     }
 }
