@@ -55,16 +55,17 @@ fn main() {
     };
     let default = ClassicalConfig::default();
     let fast = ClassicalConfig { change_memory_s: 5.0, change_steps: 3, change_restart_s: 5.0, ..default };
+    let none = ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..default };
     let settings = [
         ("default (short-term 20 s, 12 steps)", default, 0.0),
         ("fast preset (short-term 5 s, 3 steps, restarts every 5 s)", fast, 0.0),
         ("restarts every 5 s alone", ClassicalConfig { change_memory_s: 0.0, ..fast }, 0.0),
         ("short-term 5 s, 3 steps alone", ClassicalConfig { change_restart_s: 0.0, ..fast }, 0.0),
         ("default, no yaw-rate noise floor", ClassicalConfig { kinematic_min_yaw_std_rad_s: 0.0, ..default }, 0.0),
-        ("no re-mount detection", ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..default }, 0.0),
+        ("no re-mount detection", none, 0.0),
         ("default, horizontal gyro-bias memory 10 s", default, 10.0),
         ("fast preset, horizontal gyro-bias memory 10 s", fast, 10.0),
-        ("no re-mount detection, horizontal gyro-bias memory 10 s", ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..default }, 10.0),
+        ("no re-mount detection, horizontal gyro-bias memory 10 s", none, 10.0),
     ];
     let drives: Vec<_> = (0..drives).map(|seed| synth_drive(&SynthConfig::default(), seed).samples).collect();
     println!("{} synthetic drives of 300 s, mounting 0", drives.len());
