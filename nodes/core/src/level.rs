@@ -28,6 +28,52 @@ pub struct LevelConfig {
     /// bias, and a MEMS turn-on bias of 0.01 rad/s tilts the levelled frame
     /// by degrees for minutes (see the README, "A horizontal gyro bias").
     pub bias_memory_s: f64,
+    /// Memory of the horizontal gyro-bias estimate learned while the unit
+    /// stands still, seconds of standing (0 = off; default 5): at rest the
+    /// gyro reads its bias. Still means the angular rate and the specific
+    /// force have varied by less than [`STILL_GYRO_STD_RAD_S`] and
+    /// [`STILL_ACC_STD_M_S2`] (1 s exponential statistics) for
+    /// [`STILL_MIN_S`]; an idling engine's shake is not still. "Horizontal"
+    /// is perpendicular to the specific force measured at rest (1 s mean),
+    /// which is the true up whatever the filter's tilt. The vertical part is
+    /// left to the yaw-rate bias learner of the inference stage, so that the
+    /// two learners never take the same bias off twice (see the README,
+    /// "Learning the horizontal gyro bias at rest").
+    pub still_bias_memory_s: f64,
+}
+
+/// [`LevelConfig::still_bias_memory_s`]: the most the angular rate may vary
+/// (standard deviation over about 1 s, all axes) for the unit to be still, rad/s.
+pub const STILL_GYRO_STD_RAD_S: f64 = 0.01;
+/// ... and the specific force, m/s².
+pub const STILL_ACC_STD_M_S2: f64 = 0.05;
+/// ... for at least this long, seconds.
+pub const STILL_MIN_S: f64 = 2.0;
+
+/// Exponential statistics (about 1 s) of the raw angular rate and specific
+/// force, for [`LevelConfig::still_bias_memory_s`].
+#[derive(Clone, Copy, Debug, Default)]
+struct Stillness {
+    mean_w: Vector3<f64>,
+    var_w: f64,
+    mean_a: Vector3<f64>,
+    var_a: f64,
+    /// Seconds the unit has been still.
+    still_s: f64,
+}
+
+impl Stillness {
+    /// Update with one sample; the seconds the unit has been still.
+    fn update(&mut self, w: &Vector3<f64>, a: &Vector3<f64>, dt: f64) -> f64 {
+        let k = dt.min(1.0);
+        self.mean_w += (w - self.mean_w) * k;
+        self.mean_a += (a - self.mean_a) * k;
+        self.var_w += ((w - self.mean_w).norm_squared() - self.var_w) * k;
+        self.var_a += ((a - self.mean_a).norm_squared() - self.var_a) * k;
+        let still = self.var_w < STILL_GYRO_STD_RAD_S.powi(2) && self.var_a < STILL_ACC_STD_M_S2.powi(2);
+        self.still_s = if still { self.still_s + dt } else { 0.0 };
+        self.still_s
+    }
 }
 
 impl LevelConfig {
@@ -36,7 +82,7 @@ impl LevelConfig {
         if !(self.tau_s.is_finite() && self.tau_s > 0.0) {
             return Err(format!("preprocess.level.tau_s = {}: must be a number above 0", self.tau_s));
         }
-        for (key, v) in [("max_bias_rad_s", self.max_bias_rad_s), ("restart_gap_s", self.restart_gap_s), ("bias_memory_s", self.bias_memory_s)] {
+        for (key, v) in [("max_bias_rad_s", self.max_bias_rad_s), ("restart_gap_s", self.restart_gap_s), ("bias_memory_s", self.bias_memory_s), ("still_bias_memory_s", self.still_bias_memory_s)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("preprocess.level.{key} = {v}: must be a number, 0 or more"));
             }
@@ -47,7 +93,7 @@ impl LevelConfig {
 
 impl Default for LevelConfig {
     fn default() -> Self {
-        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05, restart_gap_s: 5.0, bias_memory_s: 0.0 }
+        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05, restart_gap_s: 5.0, bias_memory_s: 0.0, still_bias_memory_s: 5.0 }
     }
 }
 
@@ -73,12 +119,13 @@ pub struct Leveler {
     g_mag: f64,
     elapsed: f64,
     initialised: bool,
+    stillness: Stillness,
 }
 
 impl Leveler {
     /// A leveller that initialises on its first sample.
     pub fn new(cfg: LevelConfig) -> Self {
-        Leveler { cfg, up: Vector3::z(), bias: Vector3::zeros(), g_mag: 9.80665, elapsed: 0.0, initialised: false }
+        Leveler { cfg, up: Vector3::z(), bias: Vector3::zeros(), g_mag: 9.80665, elapsed: 0.0, initialised: false, stillness: Stillness::default() }
     }
 
     /// The current up direction (unit) in the sensor frame.
@@ -115,6 +162,7 @@ impl Leveler {
                 self.up = a / an;
                 self.g_mag = an;
                 self.initialised = true;
+                self.stillness = Stillness { mean_w: w, mean_a: a, ..Stillness::default() };
             }
         } else if dt > 0.0 && an > 1e-6 {
             let m = a / an;
@@ -125,6 +173,22 @@ impl Leveler {
             let up = self.up + self.up.cross(&w_eff) * dt;
             self.up = up.normalize();
             self.bias -= e * (ki * dt);
+            if self.cfg.still_bias_memory_s > 0.0 {
+                let still_s = self.stillness.update(&w, &a, dt);
+                if still_s >= STILL_MIN_S {
+                    // At rest the gyro reads its bias: exponential forgetting
+                    // with a memory growing from 1 s to `still_bias_memory_s`
+                    // over the stillness.
+                    let r = w - self.bias;
+                    let k = dt / (still_s - STILL_MIN_S + 1.0).min(self.cfg.still_bias_memory_s.max(1.0));
+                    // Perpendicular to the measured up (the mean specific
+                    // force at rest), not the filter's: the filter's up is
+                    // tilted by the very bias being learned, and a large
+                    // vertical bias projected on a tilted up would feed back.
+                    let u = self.stillness.mean_a.try_normalize(1e-6).unwrap_or(self.up);
+                    self.bias += (r - u * u.dot(&r)) * k.min(1.0);
+                }
+            }
             if self.cfg.bias_memory_s > 0.0 {
                 // The running mean at first, then exponential forgetting.
                 let r = w - self.bias;
@@ -198,7 +262,7 @@ mod tests {
         // yaw rate on z: the slow integral term alone leaves the levelled
         // frame tilted by degrees; the horizontal mean learns the bias.
         let run = |bias_memory_s: f64| {
-            let mut lv = Leveler::new(LevelConfig { bias_memory_s, ..LevelConfig::default() });
+            let mut lv = Leveler::new(LevelConfig { bias_memory_s, still_bias_memory_s: 0.0, ..LevelConfig::default() });
             let mut out = Levelled::default();
             for _ in 0..2400 {
                 out = lv.update([0.0, 0.0, 9.8], [0.01, 0.0, 0.1], 0.05);
@@ -215,6 +279,72 @@ mod tests {
     }
 
     #[test]
+    fn a_horizontal_gyro_bias_is_learned_while_standing_still() {
+        // 20 s standing with a turn-on bias on every axis, then 100 s of
+        // "driving" (a yaw rate and a rocking that are not still). Default
+        // settings: the horizontal bias is learned at rest, the vertical one
+        // is left for the yaw-rate bias learner, and it holds while moving.
+        let b = [0.01, -0.006, 0.02];
+        let run = |cfg: LevelConfig| {
+            let mut lv = Leveler::new(cfg);
+            for _ in 0..400 {
+                lv.update([0.0, 0.0, 9.8], b, 0.05);
+            }
+            let at_rest = lv.gyro_bias();
+            for i in 0..2000 {
+                let rock = (i as f64 * 0.05 * 3.0).sin();
+                lv.update([0.5 * rock, 0.3 * rock, 9.8], [b[0] + 0.03 * rock, b[1], b[2] + 0.1], 0.05);
+            }
+            (at_rest, lv.gyro_bias(), lv.up().angle(&Vector3::z()).to_degrees())
+        };
+        let (at_rest, after, tilt) = run(LevelConfig::default());
+        eprintln!("learned {at_rest:?} at rest, {after:?} after driving, tilt {tilt:.2}°");
+        assert!((at_rest.x - b[0]).abs() < 5e-4 && (at_rest.y - b[1]).abs() < 5e-4 && at_rest.z.abs() < 1e-3, "learned {at_rest:?} at rest");
+        assert!((after.x - b[0]).abs() < 1e-3 && (after.y - b[1]).abs() < 1e-3, "{after:?} after driving");
+        let (_, _, tilt_off) = run(LevelConfig { still_bias_memory_s: 0.0, ..LevelConfig::default() });
+        assert!(tilt < 1.0 && tilt_off > 3.0, "tilt after driving {tilt:.2}° with the still learner, {tilt_off:.2}° without");
+        // An idling engine's shake (the specific force varies) is not still.
+        let mut lv = Leveler::new(LevelConfig::default());
+        for i in 0..400 {
+            let shake = (i as f64 * 0.05 * 2.0 * std::f64::consts::PI * 7.0).sin();
+            lv.update([0.3 * shake, 0.3 * shake, 9.8], b, 0.05);
+        }
+        assert!(lv.gyro_bias().x.abs() < 0.2 * b[0], "learned {:?} from a shaking idle", lv.gyro_bias());
+    }
+
+    #[test]
+    fn a_large_vertical_bias_on_a_tilted_unit_does_not_leak_into_the_horizontal_one() {
+        // A unit tilted 6° (up is not its z axis) with a large bias about z:
+        // about a tenth of it is horizontal. Drives of 60 s (turning,
+        // accelerating) alternate with 20 s stops. The bias learned at rest
+        // must be the part perpendicular to the true up and the levelled
+        // frame must stay level; projecting on the filter's own up, which
+        // the bias tilts while driving, fed the vertical bias back into it.
+        let up = Vector3::new(6f64.to_radians().sin(), 0.0, 6f64.to_radians().cos());
+        let (east, north) = (up.cross(&Vector3::y()).normalize(), Vector3::y());
+        let b = Vector3::new(0.002, -0.001, 0.05);
+        let mut lv = Leveler::new(LevelConfig::default());
+        let mut t = 0.0_f64;
+        for _ in 0..4 {
+            for _ in 0..1200 {
+                t += 0.05;
+                let (turn, push) = ((0.3 * t).sin(), (0.5 * t).sin());
+                let a = up * 9.8 + east * (0.8 * turn) + north * (0.6 * push);
+                lv.update(a.into(), (b + up * (0.1 * turn)).into(), 0.05);
+            }
+            for _ in 0..400 {
+                lv.update((up * 9.8).into(), b.into(), 0.05);
+            }
+        }
+        let want = b - up * up.dot(&b);
+        let got = lv.gyro_bias() - up * up.dot(&lv.gyro_bias());
+        let tilt = lv.up().angle(&up).to_degrees();
+        eprintln!("horizontal bias {got:?} (true {want:?}), tilt {tilt:.3}°");
+        assert!((got - want).norm() < 5e-4, "learned {got:?} against {want:?}");
+        assert!(tilt < 0.5, "levelled frame {tilt:.2}° off");
+    }
+
+    #[test]
     fn a_partial_level_table_keeps_the_other_defaults() {
         let cfg: crate::pipeline::PipelineConfig = serde_json::from_str(r#"{"preprocess": {"level": {"bias_memory_s": 10.0}}}"#).unwrap();
         assert_eq!(cfg.preprocess.level, LevelConfig { bias_memory_s: 10.0, ..LevelConfig::default() });
@@ -224,6 +354,7 @@ mod tests {
     fn check_names_the_bad_key() {
         assert_eq!(LevelConfig::default().check(), Ok(()));
         assert_eq!(LevelConfig { bias_memory_s: -1.0, ..LevelConfig::default() }.check(), Err("preprocess.level.bias_memory_s = -1: must be a number, 0 or more".into()));
+        assert!(LevelConfig { still_bias_memory_s: f64::NAN, ..LevelConfig::default() }.check().unwrap_err().starts_with("preprocess.level.still_bias_memory_s = NaN"));
         assert!(LevelConfig { tau_s: 0.0, ..LevelConfig::default() }.check().unwrap_err().starts_with("preprocess.level.tau_s = 0"));
     }
 

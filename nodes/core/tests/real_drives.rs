@@ -727,10 +727,15 @@ fn a_yaw_rate_bias_is_learned_while_standing_and_removed() {
     for (name, s) in [("123Rahulkumar456", neu.samples), (CLEAN, load(CLEAN))] {
         let unbiased = run(&s).0;
         let biased: Vec<ImuSample> = s.iter().map(|x| ImuSample { gyro: [x.gyro[0], x.gyro[1], x.gyro[2] + BIAS], ..*x }).collect();
-        let run_with = |learn: bool| {
+        // The inference stage's yaw-rate learner, and the leveller's
+        // still learner (which takes off the bias's horizontal part).
+        let run_with = |learn: bool, level_still: bool| {
             let mut cfg = PipelineConfig::default();
             if !learn {
                 (cfg.motion.yaw_bias_memory_s, cfg.motion.yaw_bias_mode_s) = (0.0, 0.0);
+            }
+            if !level_still {
+                cfg.preprocess.level.still_bias_memory_s = 0.0;
             }
             let mut p = Pipeline::new(&cfg).expect("pipeline");
             let est = p.run(&biased);
@@ -738,12 +743,21 @@ fn a_yaw_rate_bias_is_learned_while_standing_and_removed() {
             let d: Vec<f64> = est.iter().zip(&unbiased).skip(est.len() / 2).filter(|(a, b)| a.yaw_rad.is_finite() && b.yaw_rad.is_finite()).map(|(a, b)| diff_deg((a.yaw_rad as f64).to_degrees(), (b.yaw_rad as f64).to_degrees()).abs()).collect();
             (d.iter().sum::<f64>() / d.len().max(1) as f64, p.yaw_rate_bias())
         };
-        let ((err_off, _), (err_on, bias)) = (run_with(false), run_with(true));
-        eprintln!("{name}: bias {BIAS} rad/s, mean difference from the unbiased run {err_off:.2}° without the learner, {err_on:.2}° with it (learned {:.4} rad/s from {} still windows)", bias.rad_s, bias.still_windows);
+        // The yaw-rate learner alone, as the defaults were before the
+        // leveller's still learner, and then the defaults.
+        let ((err_off, _), (err_on, bias)) = (run_with(false, false), run_with(true, false));
+        let (err_default, bias_default) = run_with(true, true);
+        eprintln!(
+            "{name}: bias {BIAS} rad/s, mean difference from the unbiased run {err_off:.2}° without the learner, {err_on:.2}° with it (learned {:.4} rad/s from {} still windows), {err_default:.2}° with the defaults (learned {:.4} rad/s)",
+            bias.rad_s, bias.still_windows, bias_default.rad_s
+        );
         // Stops on the NEU drive, none on the recording.
         assert_eq!(bias.still_windows == 0, name == CLEAN, "{name}: {bias:?}");
         // The levelled frame's vertical is the sensor's ±z for a flat box.
-        assert!((bias.rad_s.abs() - BIAS as f64).abs() < 0.005, "{name}: learned {bias:?}");
+        for b in [bias, bias_default] {
+            assert!((b.rad_s.abs() - BIAS as f64).abs() < 0.005, "{name}: learned {b:?}");
+        }
         assert!(err_on < 5.0 && err_off > err_on + 5.0, "{name}: {err_on:.1}° from the unbiased run with the learner, {err_off:.1}° without");
+        assert!(err_default < 5.0, "{name}: {err_default:.1}° from the unbiased run with the defaults");
     }
 }

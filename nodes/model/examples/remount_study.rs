@@ -14,17 +14,18 @@
 //! is 0). The settings are the README's ("Faster re-mount detection").
 
 use mountnet_core::estimator::{Classical, ClassicalConfig};
+use mountnet_core::level::LevelConfig;
 use mountnet_core::message::RAW_FLAG_REMOUNT;
 use mountnet_core::pipeline::{InferStage, PipelineConfig, Stage};
 use mountnet_core::preprocess::Preprocessor;
 use mountnet_model::synth::{synth_drive, SynthConfig};
 
 /// One drive through the pipeline's preprocessing and inference stages with
-/// `cfg` (and the leveller's `bias_memory_s`): the re-mounts declared and
+/// `cfg` and the leveller's `level`: the re-mounts declared and
 /// |final raw estimate|, degrees.
-fn run(samples: &[mountnet_core::message::ImuSample], cfg: ClassicalConfig, level_bias_memory_s: f64) -> (usize, f64) {
+fn run(samples: &[mountnet_core::message::ImuSample], cfg: ClassicalConfig, level: LevelConfig) -> (usize, f64) {
     let mut pc = PipelineConfig::default();
-    pc.preprocess.level.bias_memory_s = level_bias_memory_s;
+    pc.preprocess.level = level;
     let mut pre = Preprocessor::new(pc.preprocess);
     let mut infer = InferStage::new(Box::new(Classical::new(cfg)), pc.motion);
     let (mut levelled, mut raw) = (Vec::new(), Vec::new());
@@ -56,22 +57,28 @@ fn main() {
     let default = ClassicalConfig::default();
     let fast = ClassicalConfig { change_memory_s: 5.0, change_steps: 3, change_restart_s: 5.0, ..default };
     let none = ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..default };
+    let level = LevelConfig::default();
+    let still_off = LevelConfig { still_bias_memory_s: 0.0, ..level };
+    let mean_10 = LevelConfig { bias_memory_s: 10.0, ..level };
     let settings = [
-        ("default (short-term 20 s, 12 steps)", default, 0.0),
-        ("fast preset (short-term 5 s, 3 steps, restarts every 5 s)", fast, 0.0),
-        ("restarts every 5 s alone", ClassicalConfig { change_memory_s: 0.0, ..fast }, 0.0),
-        ("short-term 5 s, 3 steps alone", ClassicalConfig { change_restart_s: 0.0, ..fast }, 0.0),
-        ("default, no yaw-rate noise floor", ClassicalConfig { kinematic_min_yaw_std_rad_s: 0.0, ..default }, 0.0),
-        ("no re-mount detection", none, 0.0),
-        ("default, horizontal gyro-bias memory 10 s", default, 10.0),
-        ("fast preset, horizontal gyro-bias memory 10 s", fast, 10.0),
-        ("no re-mount detection, horizontal gyro-bias memory 10 s", none, 10.0),
+        ("default (short-term 20 s, 12 steps)", default, level),
+        ("fast preset (short-term 5 s, 3 steps, restarts every 5 s)", fast, level),
+        ("restarts every 5 s alone", ClassicalConfig { change_memory_s: 0.0, ..fast }, level),
+        ("short-term 5 s, 3 steps alone", ClassicalConfig { change_restart_s: 0.0, ..fast }, level),
+        ("default, no yaw-rate noise floor", ClassicalConfig { kinematic_min_yaw_std_rad_s: 0.0, ..default }, level),
+        ("no re-mount detection", none, level),
+        ("default, no still gyro-bias learner", default, still_off),
+        ("fast preset, no still gyro-bias learner", fast, still_off),
+        ("no re-mount detection, no still gyro-bias learner", none, still_off),
+        ("default, horizontal gyro-bias memory 10 s", default, mean_10),
+        ("fast preset, horizontal gyro-bias memory 10 s", fast, mean_10),
+        ("no re-mount detection, horizontal gyro-bias memory 10 s", none, mean_10),
     ];
     let drives: Vec<_> = (0..drives).map(|seed| synth_drive(&SynthConfig::default(), seed).samples).collect();
     println!("{} synthetic drives of 300 s, mounting 0", drives.len());
     println!("{:58} {:>16} {:>13} {:>13}", "detector", "drives with one", "declarations", "mean |final|");
-    for (name, cfg, level_bias_memory_s) in settings {
-        let runs: Vec<_> = drives.iter().map(|d| run(d, cfg, level_bias_memory_s)).collect();
+    for (name, cfg, level) in settings {
+        let runs: Vec<_> = drives.iter().map(|d| run(d, cfg, level)).collect();
         let with = runs.iter().filter(|r| r.0 > 0).count();
         let total: usize = runs.iter().map(|r| r.0).sum();
         let err = runs.iter().map(|r| r.1).sum::<f64>() / runs.len() as f64;
