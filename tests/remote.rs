@@ -188,6 +188,7 @@ fn bridge_publishes_answers_status_and_resets_alignment() {
     assert!(wait_until(Duration::from_secs(15), || log.lock().unwrap().contains("bridge: ready")), "bridge never ready:\n{}", log.lock().unwrap());
     let s = client(&ep, &[]).expect("connect to the bridge");
     let (yaw, _y) = collect(&s, "mountnet/test-van/yaw");
+    let (yaw_raw, _yr) = collect(&s, "mountnet/test-van/yaw/raw");
     let raw_n = Arc::new(Mutex::new(0usize));
     let rn = raw_n.clone();
     let _raw = s
@@ -204,6 +205,15 @@ fn bridge_publishes_answers_status_and_resets_alignment() {
     let last: mountnet_bridge::YawJson = serde_json::from_str(yaw.lock().unwrap().last().unwrap()).unwrap();
     assert!(last.yaw_deg.is_some() && last.n > 0);
     assert!(*raw_n.lock().unwrap() > 100, "raw IMU not republished");
+    // The raw estimator output: each estimate's raw angle is the raw output
+    // of the same step, and the yaw-rate bias is there (this drive never
+    // stops: the bias comes from the most common yaw rate).
+    let raws: Vec<mountnet_bridge::RawYawJson> = yaw_raw.lock().unwrap().iter().map(|l| serde_json::from_str(l).expect("yaw/raw is RawYawJson")).collect();
+    assert!(raws.len() >= 10 && raws.iter().any(|r| r.raw_deg.is_some() && r.moving), "yaw/raw: {} outputs", raws.len());
+    let by_t = |t: f64| raws.iter().find(|r| (r.t_s - t).abs() < 1e-6);
+    let matched = yaw.lock().unwrap().iter().filter_map(|l| serde_json::from_str::<mountnet_bridge::YawJson>(l).ok()).filter_map(|e| by_t(e.t_s).map(|r| (e.raw_deg, r.raw_deg))).collect::<Vec<_>>();
+    assert!(matched.len() >= 5 && matched.iter().all(|(a, b)| a == b), "raw angles on yaw and yaw/raw: {matched:?}");
+    assert!(raws.iter().any(|r| r.yaw_rate_bias_rad_s != 0.0), "no yaw-rate bias on yaw/raw");
     // The status queryable: estimate, config and model hash.
     let replies: Vec<_> = s.get("mountnet/test-van/status").timeout(Duration::from_secs(3)).wait().unwrap().iter().collect();
     let st: mountnet_bridge::StatusJson = serde_json::from_slice(&replies[0].result().unwrap().payload().to_bytes()).unwrap();

@@ -9,6 +9,7 @@
 //! | key | payload |
 //! |---|---|
 //! | `mountnet/<v>/yaw` | [`YawJson`], JSON, every 0.5 s |
+//! | `mountnet/<v>/yaw/raw` | [`RawYawJson`], JSON, every 0.5 s (optional) |
 //! | `mountnet/<v>/imu/level` | [`LevelJson`], JSON, 20 Hz |
 //! | `mountnet/<v>/imu/raw` | [`encode_raw_imu`], 48-byte binary (optional) |
 //! | `mountnet/<v>/health` | [`HealthJson`], JSON, per node about once a second |
@@ -17,7 +18,7 @@
 
 #![warn(missing_docs)]
 
-use mountnet_core::message::{EstimateState, Health, ImuSample, LevelSample, YawEstimate};
+use mountnet_core::message::{EstimateState, Health, ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_ACCUMULATED, RAW_FLAG_MOVING, RAW_FLAG_REMOUNT};
 use serde::{Deserialize, Serialize};
 
 /// The key of `suffix` for `vehicle`: `mountnet/<vehicle>/<suffix>`.
@@ -97,6 +98,47 @@ impl YawJson {
             "tracking" => EstimateState::Tracking,
             "stationary" => EstimateState::Stationary,
             _ => EstimateState::WarmingUp,
+        }
+    }
+}
+
+/// `mountnet/<v>/yaw/raw`: the estimator's raw output of one 0.5 s step,
+/// before the smoother.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RawYawJson {
+    /// Pipeline clock, seconds (the window's newest sample).
+    pub t_s: f64,
+    /// Step sequence number.
+    pub seq: u64,
+    /// Raw yaw mounting angle, degrees; null while the estimator has none.
+    pub raw_deg: Option<f64>,
+    /// Confidence in [0, 1].
+    pub confidence: f64,
+    /// The vehicle moved during the window.
+    pub moving: bool,
+    /// The estimator declared a re-mount at this step.
+    pub remount: bool,
+    /// The confidence is about an accumulated estimate, not this window alone.
+    pub accumulated: bool,
+    /// The yaw-rate bias taken off the window before the estimator saw it,
+    /// rad/s (0 until learned).
+    pub yaw_rate_bias_rad_s: f64,
+    /// The raw bit flags (`RAW_FLAG_*` of `mountnet_core::message`).
+    pub flags: u32,
+}
+
+impl From<&RawYaw> for RawYawJson {
+    fn from(r: &RawYaw) -> Self {
+        RawYawJson {
+            t_s: r.t_ns as f64 * 1e-9,
+            seq: r.seq,
+            raw_deg: if r.is_valid() { deg(r.yaw_rad) } else { None },
+            confidence: finite(r.confidence).unwrap_or(0.0),
+            moving: r.flags & RAW_FLAG_MOVING != 0,
+            remount: r.flags & RAW_FLAG_REMOUNT != 0,
+            accumulated: r.flags & RAW_FLAG_ACCUMULATED != 0,
+            yaw_rate_bias_rad_s: finite(r.yaw_rate_bias).unwrap_or(0.0),
+            flags: r.flags,
         }
     }
 }
@@ -238,6 +280,20 @@ mod tests {
         let mut v = b;
         v[0] = 9;
         assert!(decode_raw_imu(&v).unwrap_err().contains("version 9"));
+    }
+
+    #[test]
+    fn raw_yaw_json_names_the_flags_and_has_no_angle_without_an_estimate() {
+        use mountnet_core::message::RAW_FLAG_VALID;
+        let r = RawYaw { t_ns: 2_500_000_000, seq: 5, yaw_rad: 0.5, confidence: 0.75, flags: RAW_FLAG_VALID | RAW_FLAG_MOVING | RAW_FLAG_REMOUNT, yaw_rate_bias: -0.003, ..RawYaw::default() };
+        let j = RawYawJson::from(&r);
+        assert_eq!((j.t_s, j.seq, j.raw_deg, j.confidence), (2.5, 5, Some(28.648), 0.75));
+        assert!(j.moving && j.remount && !j.accumulated && (j.yaw_rate_bias_rad_s + 0.003).abs() < 1e-9);
+        // Not valid: no angle, whatever the field holds; NaN confidence reads 0.
+        let j = RawYawJson::from(&RawYaw { flags: 0, confidence: f32::NAN, ..r });
+        assert_eq!((j.raw_deg, j.confidence, j.moving), (None, 0.0, false));
+        let text = serde_json::to_string(&j).unwrap();
+        assert!(text.contains("\"raw_deg\":null") && text.contains("\"yaw_rate_bias_rad_s\""), "{text}");
     }
 
     #[test]

@@ -10,9 +10,9 @@ use anyhow::{anyhow, Result};
 use clap::Parser;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
-use mountnet_bridge::{check_vehicle, encode_raw_imu, key, open_session, unix_ns, HealthJson, LevelJson, StatusJson, YawJson};
-use mountnet_core::message::{Command, Health, ImuSample, LevelSample, YawEstimate, COMMAND_RESET_ALIGNMENT};
-use mountnet_runtime::bus::{open_node, BusPublisher, BusSubscriber, CMD, HEALTH, IMU_LEVEL, IMU_RAW, YAW_ESTIMATE};
+use mountnet_bridge::{check_vehicle, encode_raw_imu, key, open_session, unix_ns, HealthJson, LevelJson, RawYawJson, StatusJson, YawJson};
+use mountnet_core::message::{Command, Health, ImuSample, LevelSample, RawYaw, YawEstimate, COMMAND_RESET_ALIGNMENT};
+use mountnet_runtime::bus::{open_node, BusPublisher, BusSubscriber, CMD, HEALTH, IMU_LEVEL, IMU_RAW, YAW_ESTIMATE, YAW_RAW};
 use mountnet_runtime::config::PipelineFile;
 use zenoh::bytes::Encoding;
 use zenoh::qos::CongestionControl;
@@ -42,6 +42,7 @@ fn run() -> Result<()> {
     // The 2 Hz estimate and health block rather than drop under congestion (a
     // fleet bench lost estimates with `drop`); the 20 Hz+ IMU streams may drop.
     let yaw_pub = session.declare_publisher(key(&v, "yaw")).encoding(json()).express(true).congestion_control(CongestionControl::Block).wait().map_err(|e| zerr("declare yaw publisher", e))?;
+    let yaw_raw_pub = session.declare_publisher(key(&v, "yaw/raw")).encoding(json()).express(true).wait().map_err(|e| zerr("declare yaw/raw publisher", e))?;
     let level_pub = session.declare_publisher(key(&v, "imu/level")).encoding(json()).express(true).wait().map_err(|e| zerr("declare imu/level publisher", e))?;
     let raw_pub = session
         .declare_publisher(key(&v, "imu/raw"))
@@ -83,6 +84,7 @@ fn run() -> Result<()> {
     let node = open_node("bridge")?;
     let est = BusSubscriber::<YawEstimate>::new(&node, YAW_ESTIMATE)?;
     let health = BusSubscriber::<Health>::new(&node, HEALTH)?;
+    let yaw_raw = if b.yaw_raw { Some(BusSubscriber::<RawYaw>::new(&node, YAW_RAW)?) } else { None };
     let level = if b.imu_level { Some(BusSubscriber::<LevelSample>::new(&node, IMU_LEVEL)?) } else { None };
     let raw = if b.imu_raw { Some(BusSubscriber::<ImuSample>::new(&node, IMU_RAW)?) } else { None };
     let cmd = BusPublisher::<Command>::new(&node, CMD)?;
@@ -90,6 +92,9 @@ fn run() -> Result<()> {
     let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| anyhow!("waitset: {e:?}"))?;
     let mut guards = vec![waitset.attach_notification(est.listener()).map_err(|e| anyhow!("waitset: {e:?}"))?];
     guards.push(waitset.attach_notification(health.listener()).map_err(|e| anyhow!("waitset: {e:?}"))?);
+    if let Some(y) = &yaw_raw {
+        guards.push(waitset.attach_notification(y.listener()).map_err(|e| anyhow!("waitset: {e:?}"))?);
+    }
     if let Some(l) = &level {
         guards.push(waitset.attach_notification(l.listener()).map_err(|e| anyhow!("waitset: {e:?}"))?);
     }
@@ -116,6 +121,12 @@ fn run() -> Result<()> {
             health_pub.put(serde_json::to_vec(&HealthJson::from(h))?).wait().map_err(|e| zerr("put health", e))?;
             Ok(())
         })?;
+        if let Some(y) = &yaw_raw {
+            y.ack_and_drain(|r| {
+                yaw_raw_pub.put(serde_json::to_vec(&RawYawJson::from(r))?).wait().map_err(|e| zerr("put yaw/raw", e))?;
+                Ok(())
+            })?;
+        }
         if let Some(l) = &level {
             l.ack_and_drain(|s| {
                 level_pub.put(serde_json::to_vec(&LevelJson::from(s))?).wait().map_err(|e| zerr("put imu/level", e))?;

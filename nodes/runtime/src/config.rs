@@ -127,11 +127,14 @@ pub struct BridgeConfig {
     pub imu_level: bool,
     /// Republish `mountnet/imu/raw` (device rate, 48-byte binary).
     pub imu_raw: bool,
+    /// Republish `mountnet/yaw/raw` (the estimator's raw output with its
+    /// confidence, flags and the yaw-rate bias taken off, 2 Hz JSON).
+    pub yaw_raw: bool,
 }
 
 impl Default for BridgeConfig {
     fn default() -> Self {
-        BridgeConfig { enabled: false, vehicle: "demo".into(), zenoh: None, imu_level: true, imu_raw: false }
+        BridgeConfig { enabled: false, vehicle: "demo".into(), zenoh: None, imu_level: true, imu_raw: false, yaw_raw: true }
     }
 }
 
