@@ -756,6 +756,9 @@ pub struct Classical {
     changes: u32,
     /// Data segment of the last moving window.
     segment: Option<u32>,
+    /// The kinematic fit's settings (from `cfg`, built once), or none when
+    /// the method does not use it.
+    kin: Option<KinematicParams>,
 }
 
 /// Statistics that may replace the long-term ones at a re-mount.
@@ -811,6 +814,7 @@ impl Classical {
             lowpassed: [[0.0; 6]; WINDOW_LEN],
             changes: 0,
             segment: None,
+            kin: (cfg.method != ClassicalMethod::Turns).then(|| KinematicParams::of(&cfg)),
         }
     }
 
@@ -883,7 +887,7 @@ impl Estimator for Classical {
             self.schedule_restart(window.fresh().len() as f64 / OUTPUT_RATE_HZ);
             let fresh = if self.cfg.lowpass_s > 0.0 { lowpass(window, self.cfg.lowpass_s, &mut self.lowpassed) } else { window.fresh() };
             let band = &self.band_out[..n];
-            let kin = (self.cfg.method != ClassicalMethod::Turns).then(|| KinematicParams::of(&self.cfg));
+            let kin = self.kin;
             let gap = self.segment != Some(window.segment);
             // A gap in the data: the integrated speed starts again.
             self.segment = Some(window.segment);
