@@ -18,7 +18,7 @@
 
 #![warn(missing_docs)]
 
-use mountnet_core::message::{EstimateState, Health, ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_ACCUMULATED, RAW_FLAG_MOVING, RAW_FLAG_REMOUNT};
+use mountnet_core::message::{EstimateState, Health, ImuSample, LevelSample, RawYaw, YawEstimate};
 use serde::{Deserialize, Serialize};
 
 /// The key of `suffix` for `vehicle`: `mountnet/<vehicle>/<suffix>`.
@@ -134,9 +134,9 @@ impl From<&RawYaw> for RawYawJson {
             seq: r.seq,
             raw_deg: if r.is_valid() { deg(r.yaw_rad) } else { None },
             confidence: finite(r.confidence).unwrap_or(0.0),
-            moving: r.flags & RAW_FLAG_MOVING != 0,
-            remount: r.flags & RAW_FLAG_REMOUNT != 0,
-            accumulated: r.flags & RAW_FLAG_ACCUMULATED != 0,
+            moving: r.is_moving(),
+            remount: r.is_remount(),
+            accumulated: r.is_accumulated(),
             yaw_rate_bias_rad_s: finite(r.yaw_rate_bias).unwrap_or(0.0),
             flags: r.flags,
         }
@@ -284,7 +284,7 @@ mod tests {
 
     #[test]
     fn raw_yaw_json_names_the_flags_and_has_no_angle_without_an_estimate() {
-        use mountnet_core::message::RAW_FLAG_VALID;
+        use mountnet_core::message::{RAW_FLAG_MOVING, RAW_FLAG_REMOUNT, RAW_FLAG_VALID};
         let r = RawYaw { t_ns: 2_500_000_000, seq: 5, yaw_rad: 0.5, confidence: 0.75, flags: RAW_FLAG_VALID | RAW_FLAG_MOVING | RAW_FLAG_REMOUNT, yaw_rate_bias: -0.003, ..RawYaw::default() };
         let j = RawYawJson::from(&r);
         assert_eq!((j.t_s, j.seq, j.raw_deg, j.confidence), (2.5, 5, Some(28.648), 0.75));

@@ -117,6 +117,14 @@ impl RawYaw {
     pub fn is_moving(&self) -> bool {
         self.flags & RAW_FLAG_MOVING != 0
     }
+    /// Whether the estimator declared a re-mount at this step.
+    pub fn is_remount(&self) -> bool {
+        self.flags & RAW_FLAG_REMOUNT != 0
+    }
+    /// Whether the confidence is about an accumulated estimate, not this window alone.
+    pub fn is_accumulated(&self) -> bool {
+        self.flags & RAW_FLAG_ACCUMULATED != 0
+    }
 }
 
 /// State of the smoothed estimate.

@@ -23,7 +23,7 @@ use nalgebra::{Rotation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
 use crate::convention::wrap_pi;
-use crate::message::{EstimateState, RawYaw, YawEstimate, RAW_FLAG_ACCUMULATED, RAW_FLAG_REMOUNT, RAW_FLAG_WINDOW};
+use crate::message::{EstimateState, RawYaw, YawEstimate, RAW_FLAG_WINDOW};
 
 /// Most raw outputs averaged (the paper's N = 30, i.e. 15 s at 2 Hz).
 pub const MAX_N: usize = 30;
@@ -277,7 +277,7 @@ impl Smoother {
 
     /// Process one raw output.
     pub fn update(&mut self, raw: &RawYaw) -> YawEstimate {
-        if raw.flags & RAW_FLAG_REMOUNT != 0 {
+        if raw.is_remount() {
             self.restart();
         }
         let has_window = raw.flags & RAW_FLAG_WINDOW != 0;
@@ -290,7 +290,7 @@ impl Smoother {
                 SmootherMode::Fusion => {
                     let fused = self.fuse([raw.vector[0] as f64, raw.vector[1] as f64], [raw.axis[0] as f64, raw.axis[1] as f64]);
                     // An estimator that accumulates knows its confidence better than the sum does.
-                    let accumulated = raw.flags & RAW_FLAG_ACCUMULATED != 0;
+                    let accumulated = raw.is_accumulated();
                     fused.map(|(yaw, conf)| (yaw, if accumulated { raw.confidence as f64 } else { conf }))
                 }
                 SmootherMode::Average | SmootherMode::Auto => Some(self.average(raw)),
@@ -375,7 +375,7 @@ pub fn mounting_quaternion(roll: f64, pitch: f64, yaw: f64) -> [f32; 4] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::message::{RAW_FLAG_MOVING, RAW_FLAG_VALID};
+    use crate::message::{RAW_FLAG_ACCUMULATED, RAW_FLAG_MOVING, RAW_FLAG_REMOUNT, RAW_FLAG_VALID};
 
     fn raw(deg: f64, moving: bool) -> RawYaw {
         let mut flags = RAW_FLAG_WINDOW | RAW_FLAG_VALID;

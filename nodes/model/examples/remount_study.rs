@@ -15,7 +15,6 @@
 
 use mountnet_core::estimator::{Classical, ClassicalConfig};
 use mountnet_core::level::LevelConfig;
-use mountnet_core::message::RAW_FLAG_REMOUNT;
 use mountnet_core::pipeline::{InferStage, PipelineConfig, Stage};
 use mountnet_core::preprocess::Preprocessor;
 use mountnet_model::synth::{synth_drive, SynthConfig};
@@ -37,7 +36,7 @@ fn run(samples: &[mountnet_core::message::ImuSample], cfg: ClassicalConfig, leve
             raw.clear();
             infer.push(l, &mut raw);
             for r in &raw {
-                declared += (r.flags & RAW_FLAG_REMOUNT != 0) as usize;
+                declared += r.is_remount() as usize;
                 last = r.is_valid().then_some(r.yaw_rad).or(last);
             }
         }
