@@ -52,6 +52,12 @@ pub struct EvalArgs {
     /// how fast the estimator converges afresh, without re-mount detection.
     #[arg(long)]
     pub reset_at_change: bool,
+    /// In the mid-drive change runs, the box is turned by hand over this
+    /// many seconds and the gyro sees the turn, as when a running box is
+    /// re-mounted (0, the default: the change is instant and unseen, as if
+    /// nothing had been logged while the box was turned).
+    #[arg(long, default_value_t = 0.0, value_name = "S")]
+    pub change_turn_s: f64,
     /// Add a constant gyro bias to every sample of every drive, rad/s in the
     /// sensor frame (X,Y,Z), as an uncalibrated MEMS gyro would have (an
     /// MPU-6050's is up to a few tenths of a rad/s): measures how the
@@ -94,6 +100,9 @@ struct Report {
     change: ChangeSummary,
     /// Whether the change runs reset the alignment at the change (`--reset-at-change`).
     reset_at_change: bool,
+    /// Seconds the box takes to turn in the change runs, seen by the gyro
+    /// (`--change-turn-s`; 0 = instant and unseen).
+    change_turn_s: f64,
     /// The gyro bias added to every sample (`--gyro-bias`), rad/s.
     gyro_bias_rad_s: Option<Vec<f32>>,
     per_drive: Vec<DriveRow>,
@@ -131,6 +140,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     if let Some(b) = &a.gyro_bias {
         anyhow::ensure!(b.len() == 3 && b.iter().all(|v| v.is_finite()), "--gyro-bias {b:?}: give three finite rates, X,Y,Z in rad/s");
     }
+    anyhow::ensure!(a.change_turn_s.is_finite() && (0.0..=10.0).contains(&a.change_turn_s), "--change-turn-s {}: must be from 0 (instant, unseen) to 10 s", a.change_turn_s);
+    anyhow::ensure!(!(a.reset_at_change && a.change_turn_s > 0.0), "--reset-at-change and --change-turn-s measure different things (a fresh start, a turn the gyro sees): give one");
     std::fs::create_dir_all(&a.out).with_context(|| format!("{}: cannot create", a.out.display()))?;
 
     let bar = ProgressBar::new(files.len() as u64);
@@ -181,7 +192,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         };
         let half = drive.duration_s() / 2.0;
         if half >= 15.0 {
-            let change = Change { at_s: half, second_deg: second, reset: a.reset_at_change };
+            let change = Change { at_s: half, second_deg: second, reset: a.reset_at_change, turn_s: a.change_turn_s };
             change_runs.push(run_drive(&drive, &group, base, first, Some(change), &cfg, &factory).map_err(anyhow::Error::msg)?);
         }
         let errs: Vec<f64> = drive_runs.iter().flat_map(|r| r.steps.iter().filter_map(|s| s.err())).collect();
@@ -244,6 +255,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         by_group,
         change,
         reset_at_change: a.reset_at_change,
+        change_turn_s: a.change_turn_s,
         gyro_bias_rad_s: a.gyro_bias.clone(),
         per_drive: rows,
         error_curve: curve,
@@ -302,7 +314,7 @@ fn print_report(r: &Report) {
     println!(
         "mid-drive change ({} runs, ≥30°{}): back under 8° after median {} s ({:.0}% recovered, {:.0}% within 10 s), MAE after change {:.2}°",
         c.runs,
-        if r.reset_at_change { ", reset at the change" } else { "" },
+        if r.reset_at_change { ", reset at the change".to_string() } else if r.change_turn_s > 0.0 { format!(", the box turned in {} s, seen", r.change_turn_s) } else { String::new() },
         fmt_opt(c.back_under_8deg.median_s),
         c.back_under_8deg.fraction * 100.0,
         c.within_10s * 100.0,

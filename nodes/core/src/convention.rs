@@ -72,19 +72,45 @@ pub fn rotate_samples(samples: &mut [ImuSample], delta_deg: f64) -> bool {
 }
 
 /// Rotate the samples by `first_deg` before `t_change_ns` and by `second_deg`
-/// from then on (a re-mount mid-drive), both about the drive's mean specific force.
+/// from then on (a re-mount mid-drive), both about the drive's mean specific
+/// force. The change is instant and the gyro does not see it: the hardest
+/// case, as if the box had been turned while nothing was logged.
 pub fn rotate_samples_with_change(
     samples: &mut [ImuSample],
     first_deg: f64,
     second_deg: f64,
     t_change_ns: u64,
 ) -> bool {
+    rotate_samples_with_turn(samples, first_deg, second_deg, t_change_ns, 0.0)
+}
+
+/// [`rotate_samples_with_change`] with the box turned by hand over `turn_s`
+/// seconds from `t_change_ns` (0 = instant and unseen): the rotation follows
+/// a smooth step from `first_deg` to `second_deg` (the short way round), and
+/// the gyro measures the box's turn. Rotating the readings by θ about up is
+/// the box turning by −θ, so the gyro reads R(θ)·ω − θ̇·up.
+pub fn rotate_samples_with_turn(samples: &mut [ImuSample], first_deg: f64, second_deg: f64, t_change_ns: u64, turn_s: f64) -> bool {
     let Some(up) = mean_specific_force(samples) else { return false };
+    let axis = up.normalize();
     let r1 = rotation_about(&up, first_deg);
     let r2 = rotation_about(&up, second_deg);
+    let delta = wrap_deg(second_deg - first_deg);
+    let turn_ns = (turn_s.max(0.0) * 1e9) as u64;
     for s in samples.iter_mut() {
-        let r = if s.t_ns < t_change_ns { &r1 } else { &r2 };
-        rotate_sample(s, r);
+        if s.t_ns < t_change_ns {
+            rotate_sample(s, &r1);
+        } else if s.t_ns >= t_change_ns + turn_ns {
+            rotate_sample(s, &r2);
+        } else {
+            // Smooth step u ∈ [0, 1): θ = first + δ·(3u² − 2u³), θ̇ = δ·6u(1 − u)/T.
+            let u = (s.t_ns - t_change_ns) as f64 / turn_ns as f64;
+            let theta = first_deg + delta * u * u * (3.0 - 2.0 * u);
+            let rate = (delta * 6.0 * u * (1.0 - u) / turn_s).to_radians();
+            rotate_sample(s, &rotation_about(&up, theta));
+            for (g, a) in s.gyro.iter_mut().zip(axis.iter()) {
+                *g -= (rate * a) as f32;
+            }
+        }
     }
     true
 }
@@ -100,6 +126,31 @@ mod tests {
         assert!((wrap_deg(190.0) + 170.0).abs() < 1e-9);
         assert!((wrap_deg(-370.0) + 10.0).abs() < 1e-9);
         assert!((angle_diff_deg(179.0, -179.0) + 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_seen_turn_ends_like_the_instant_change_and_the_gyro_integrates_it() {
+        // A sensor standing still, z up, x forward; 1 s turn from 10° to 70°
+        // at t = 1 s, 100 Hz.
+        // The forward force alternates in sign, so that the mean specific force (the axis) is z.
+        let mk = || (0..300).map(|i| ImuSample { t_ns: i * 10_000_000, acc: [if i % 2 == 0 { 0.5 } else { -0.5 }, 0.0, 9.8], ..Default::default() }).collect::<Vec<_>>();
+        let (mut seen, mut instant) = (mk(), mk());
+        assert!(rotate_samples_with_turn(&mut seen, 10.0, 70.0, 1_000_000_000, 1.0));
+        assert!(rotate_samples_with_change(&mut instant, 10.0, 70.0, 1_000_000_000));
+        assert_eq!(seen[..100], instant[..100]);
+        assert_eq!(seen[200..], instant[200..]);
+        // The readings turned by +60° (the box by −60°): the gyro integrates to −60° about up.
+        let turned: f64 = seen.iter().map(|s| s.gyro[2] as f64 * 0.01).sum::<f64>().to_degrees();
+        assert!((turned + 60.0).abs() < 0.5, "the gyro saw {turned}°");
+        // Half-way the readings are rotated by 40°.
+        let a = seen[150].acc;
+        let mid = (a[1] as f64).atan2(a[0] as f64).to_degrees();
+        assert!((mid - 40.0).abs() < 1.0, "{mid}");
+        // The short way round: 170° to -170° is a 20° turn.
+        let mut w = mk();
+        assert!(rotate_samples_with_turn(&mut w, 170.0, -170.0, 1_000_000_000, 1.0));
+        let turned: f64 = w.iter().map(|s| s.gyro[2] as f64 * 0.01).sum::<f64>().to_degrees();
+        assert!((turned + 20.0).abs() < 0.5, "{turned}");
     }
 
     #[test]

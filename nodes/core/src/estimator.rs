@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::box_turn::BoxTurn;
 use crate::convention::wrap_pi;
 use crate::preprocess::OUTPUT_RATE_HZ;
 use crate::window::{moving_average, Window, WINDOW_LEN};
@@ -148,6 +149,20 @@ pub struct ClassicalConfig {
     /// correlated with the yaw rate, which biases the turn statistic towards
     /// forward; the kinematic fit tells the two apart.
     pub turns_alone_min_turning_s: f64,
+    /// A re-mount the gyro saw ([`crate::box_turn`]): a rotation about up
+    /// of at least this many degrees (0 = off), over at most `box_turn_max_s`,
+    /// during which the horizontal force integrates to less than
+    /// `box_turn_force_ratio` of what a car turning at its tightest would
+    /// feel ([`crate::box_turn::Spin::is_box_turn`]), is the box turning in
+    /// its holder, not the car: every statistic is turned with it, and the
+    /// output says re-mount ([`Evidence::remount`]).
+    pub box_turn_deg: f64,
+    /// ... seconds above [`crate::box_turn::SPIN_RAD_S`] at most (a longer
+    /// turn is the car's) ...
+    pub box_turn_max_s: f64,
+    /// ... and the share of the least velocity change a car's turn would
+    /// have that a box turn may have at most.
+    pub box_turn_force_ratio: f64,
 }
 
 /// Most restarted statistics of [`ClassicalConfig::change_restarts`].
@@ -182,6 +197,9 @@ impl ClassicalConfig {
             ("kinematic_min_yaw_std_rad_s", self.kinematic_min_yaw_std_rad_s),
             ("min_turning_s", self.min_turning_s),
             ("turns_alone_min_turning_s", self.turns_alone_min_turning_s),
+            ("box_turn_deg", self.box_turn_deg),
+            ("box_turn_max_s", self.box_turn_max_s),
+            ("box_turn_force_ratio", self.box_turn_force_ratio),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -250,6 +268,9 @@ impl Default for ClassicalConfig {
             lowpass_s: 0.5,
             min_turning_s: 8.0,
             turns_alone_min_turning_s: 15.0,
+            box_turn_deg: 15.0,
+            box_turn_max_s: 2.0,
+            box_turn_force_ratio: 0.4,
         }
     }
 }
@@ -317,6 +338,19 @@ impl Stats {
                 self.n_t += 1.0;
             }
         }
+    }
+
+    /// Turn every statistic with the box by `angle` (radians,
+    /// counter-clockwise; see [`Kinematic::rotate`]): after a box turn the
+    /// vehicle's axes lie that much further round in the box's frame.
+    fn rotate(&mut self, angle: f64) {
+        for v in [&mut self.c, &mut self.s1, &mut self.v] {
+            *v = rotate_vec(*v, angle);
+        }
+        for q in [&mut self.m, &mut self.s2, &mut self.vm] {
+            *q = rotate_form(*q, angle);
+        }
+        self.kin.rotate(angle);
     }
 
     /// The turn estimate: forward angle and its variance (rad²).
@@ -580,6 +614,11 @@ impl Kinematic {
     /// Forward angle, its variance (rad²) and the sign's vote (the fitted
     /// mean speed over its σ); none before the sign is voted.
     fn estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64, f64)> {
+        self.fit(cfg).map(|(psi, var, vote, _)| (psi, var, vote))
+    }
+
+    /// [`Kinematic::estimate`] and the fitted mean speed, m/s.
+    fn fit(&self, cfg: &ClassicalConfig) -> Option<(f64, f64, f64, f64)> {
         let (oq, ov, ow2) = self.open_parts();
         let q = [self.q[0] + oq[0], self.q[1] + oq[1], self.q[2] + oq[2]];
         let v = [self.v[0] + ov[0], self.v[1] + ov[1]];
@@ -604,8 +643,30 @@ impl Kinematic {
         if vote < cfg.kinematic_min_vote {
             return None;
         }
-        Some((uy.atan2(ux), sigma2 / (l1 - l0), vote))
+        Some((uy.atan2(ux), sigma2 / (l1 - l0), vote, speed))
     }
+
+    /// Turn the closed segments' statistics with the box by `angle`
+    /// (radians, counter-clockwise: a horizontal vector v becomes R·v, a
+    /// form Q becomes R·Q·Rᵀ). The open segment is closed first.
+    fn rotate(&mut self, angle: f64) {
+        self.close();
+        self.q = rotate_form(self.q, angle);
+        self.v = rotate_vec(self.v, angle);
+    }
+}
+
+/// R(angle)·v for a horizontal vector.
+fn rotate_vec([x, y]: [f64; 2], angle: f64) -> [f64; 2] {
+    let (s, c) = angle.sin_cos();
+    [c * x - s * y, s * x + c * y]
+}
+
+/// R(angle)·Q·R(angle)ᵀ for a symmetric 2×2 form (xx, xy, yy).
+fn rotate_form([xx, xy, yy]: [f64; 3], angle: f64) -> [f64; 3] {
+    let (s, c) = angle.sin_cos();
+    let (c2, s2, cs) = (c * c, s * s, c * s);
+    [c2 * xx - 2.0 * cs * xy + s2 * yy, cs * (xx - yy) + (c2 - s2) * xy, s2 * xx + 2.0 * cs * xy + c2 * yy]
 }
 
 /// Eigen-decomposition of the symmetric 2×2 matrix (xx, xy, yy): the least
@@ -759,6 +820,25 @@ pub struct Classical {
     /// The kinematic fit's settings (from `cfg`, built once), or none when
     /// the method does not use it.
     kin: Option<KinematicParams>,
+    /// Fast rotations about up, for [`ClassicalConfig::box_turn_deg`].
+    box_turn: BoxTurn,
+    /// The statistics as they were when the current fast rotation began:
+    /// a box turn brings them back (its samples, in a frame that was
+    /// turning, are no evidence) before turning them.
+    before_spin: Option<Snapshot>,
+}
+
+/// A box turn is told from a car's by the velocity change along the lateral
+/// axis of the estimate from before it, when that estimate's σ is at most
+/// this, radians (10°); otherwise by the whole horizontal velocity change.
+const LATERAL_MAX_SIGMA_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
+
+/// Every set of statistics of a [`Classical`], for [`Classical::before_spin`].
+#[derive(Clone, Debug)]
+struct Snapshot {
+    long: Stats,
+    short: Stats,
+    restarts: [Stats; MAX_RESTARTS],
 }
 
 /// Statistics that may replace the long-term ones at a re-mount.
@@ -815,7 +895,52 @@ impl Classical {
             changes: 0,
             segment: None,
             kin: (cfg.method != ClassicalMethod::Turns).then(|| KinematicParams::of(&cfg)),
+            box_turn: BoxTurn::default(),
+            before_spin: None,
         }
+    }
+
+    /// Follow fast rotations about up in the window's fresh samples; true
+    /// when one was the box turning in its holder, and every statistic has
+    /// been turned with it ([`ClassicalConfig::box_turn_deg`]).
+    fn follow_box_turn(&mut self, window: &Window) -> bool {
+        if self.cfg.box_turn_deg <= 0.0 {
+            return false;
+        }
+        let mut turned = false;
+        for s in window.fresh() {
+            let was_spinning = self.box_turn.spinning();
+            let spin = self.box_turn.push(s[0] as f64, s[1] as f64, s[5] as f64, self.cfg.box_turn_max_s);
+            if !was_spinning && self.box_turn.spinning() {
+                // This window's samples are not in the statistics yet.
+                self.before_spin = Some(Snapshot { long: self.long.clone(), short: self.short.stats.clone(), restarts: self.restarts.clone().map(|c| c.stats) });
+            }
+            let Some(spin) = spin else { continue };
+            let before = self.before_spin.take();
+            let Some(before) = before else { continue };
+            // The lateral axis of a good estimate from before the turn.
+            let lateral = before.long.estimate(&self.cfg).filter(|&(_, var)| var <= LATERAL_MAX_SIGMA_RAD.powi(2)).map(|(psi, _)| [-psi.sin(), psi.cos()]);
+            if !spin.is_box_turn(self.cfg.box_turn_deg, self.cfg.box_turn_force_ratio, lateral) {
+                continue;
+            }
+            // The box turned by +angle: the vehicle's axes, seen from it, by −angle.
+            self.long = before.long;
+            self.short.stats = before.short;
+            for (c, b) in self.restarts.iter_mut().zip(before.restarts) {
+                c.stats = b;
+            }
+            let k = self.cfg.change_restarts as usize;
+            for stats in [&mut self.long, &mut self.short.stats].into_iter().chain(self.restarts[..k].iter_mut().map(|c| &mut c.stats)) {
+                stats.rotate(-spin.angle);
+            }
+            self.short.disagree = 0;
+            for c in &mut self.restarts {
+                c.disagree = 0;
+            }
+            self.changes += 1;
+            turned = true;
+        }
+        turned
     }
 
     /// The fused long-term estimate: angle and variance (rad²).
@@ -882,7 +1007,7 @@ impl Estimator for Classical {
     fn update(&mut self, window: &Window, moving: bool) -> Evidence {
         // The band-pass runs on every sample, so that its state stays continuous.
         let n = if self.cfg.vertical_correlation_steps > 0.0 { self.band.run(window, &self.cfg, &mut self.band_out) } else { 0 };
-        let mut remount = false;
+        let mut remount = self.follow_box_turn(window);
         if moving {
             self.schedule_restart(window.fresh().len() as f64 / OUTPUT_RATE_HZ);
             let fresh = if self.cfg.lowpass_s > 0.0 { lowpass(window, self.cfg.lowpass_s, &mut self.lowpassed) } else { window.fresh() };
@@ -905,7 +1030,7 @@ impl Estimator for Classical {
             for c in self.restarts.iter_mut().filter(|c| c.active) {
                 add(&mut c.stats, cfg.memory_s);
             }
-            remount = self.check_change();
+            remount |= self.check_change();
         }
         match self.estimate() {
             Some((psi, var)) => {
@@ -941,6 +1066,30 @@ mod tests {
         assert_eq!(bad(ClassicalConfig { kinematic_min_yaw_std_rad_s: -1.0, ..Default::default() }), "classical.kinematic_min_yaw_std_rad_s = -1: must be a number, 0 or more");
         // 0 turns either detector off.
         assert_eq!(ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..Default::default() }.check(), Ok(()));
+        // So does 0 the box-turn detector; a negative or missing ratio is an error.
+        assert_eq!(ClassicalConfig { box_turn_deg: 0.0, ..Default::default() }.check(), Ok(()));
+        assert_eq!(bad(ClassicalConfig { box_turn_force_ratio: -0.1, ..Default::default() }), "classical.box_turn_force_ratio = -0.1: must be a number, 0 or more");
+        assert!(bad(ClassicalConfig { box_turn_max_s: f64::INFINITY, ..Default::default() }).starts_with("classical.box_turn_max_s = inf"));
+    }
+
+    #[test]
+    fn rotating_the_statistics_turns_vectors_and_forms_with_the_box() {
+        // A form built from v·vᵀ + w·wᵀ turns into (Rv)(Rv)ᵀ + (Rw)(Rw)ᵀ.
+        let outer = |vs: &[[f64; 2]]| vs.iter().fold([0.0; 3], |q, v| [q[0] + v[0] * v[0], q[1] + v[0] * v[1], q[2] + v[1] * v[1]]);
+        let (v, w) = ([0.7, -0.2], [0.1, 1.3]);
+        for angle in [0.3, -2.0, std::f64::consts::PI] {
+            let want = outer(&[rotate_vec(v, angle), rotate_vec(w, angle)]);
+            let got = rotate_form(outer(&[v, w]), angle);
+            for k in 0..3 {
+                assert!((got[k] - want[k]).abs() < 1e-12, "angle {angle}: {got:?} against {want:?}");
+            }
+        }
+        // Counter-clockwise: x turns onto y.
+        let y = rotate_vec([1.0, 0.0], std::f64::consts::FRAC_PI_2);
+        assert!(y[0].abs() < 1e-12 && (y[1] - 1.0).abs() < 1e-12);
+        // The principal axis of a turned form is turned by the same angle.
+        let (_, _, axis) = sym2_eigen(rotate_form(outer(&[[2.0, 0.0]]), 0.5));
+        assert!((axis - 0.5).abs() < 1e-9, "{axis}");
     }
 
     #[test]

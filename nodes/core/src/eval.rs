@@ -4,7 +4,7 @@
 
 use serde::Serialize;
 
-use crate::convention::{angle_diff_deg, rotate_samples, rotate_samples_with_change, wrap_deg};
+use crate::convention::{angle_diff_deg, rotate_samples, rotate_samples_with_turn, wrap_deg};
 use crate::drive::Drive;
 use crate::message::{EstimateState, YawEstimate};
 use crate::pipeline::{EstimatorFactory, Pipeline, PipelineConfig};
@@ -83,6 +83,10 @@ pub struct Change {
     /// Reset the alignment at the change, as a reset command from the user
     /// who re-mounted the box would ([`Pipeline::reset_alignment`]).
     pub reset: bool,
+    /// The box is turned by hand over this many seconds from `at_s`, and
+    /// the gyro sees it ([`rotate_samples_with_turn`]); 0 = instant and
+    /// unseen, as if nothing had been logged while it was turned.
+    pub turn_s: f64,
 }
 
 /// Run one drive with a constant rotation, or with a [`Change`].
@@ -99,7 +103,7 @@ pub fn run_drive(
     let t0 = samples.first().map(|s| s.t_ns).unwrap_or(0);
     let t_change = change.map(|c| t0 + (c.at_s * 1e9) as u64);
     let ok = match (change, t_change) {
-        (Some(c), Some(tc)) => rotate_samples_with_change(&mut samples, rotation_deg, c.second_deg, tc),
+        (Some(c), Some(tc)) => rotate_samples_with_turn(&mut samples, rotation_deg, c.second_deg, tc, c.turn_s),
         _ => rotate_samples(&mut samples, rotation_deg),
     };
     if !ok {

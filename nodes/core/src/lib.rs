@@ -12,6 +12,7 @@
 
 #![warn(missing_docs)]
 
+pub mod box_turn;
 pub mod convention;
 pub mod estimator;
 pub mod filter;

@@ -262,9 +262,19 @@ impl Smoother {
     /// mounting. Average forgets its ring. Fusion keeps only the short sums
     /// and, as at start-up, gives no estimate until the sign evidence
     /// reaches `min_sign_evidence` again.
-    fn restart(&mut self) {
+    ///
+    /// When the output that declares it is an accumulated estimate
+    /// ([`RawYaw::is_accumulated`]), the estimator has already restarted its
+    /// own memory from what it knows about the new mounting (or turned it
+    /// with the box, [`crate::box_turn`]), and fusion drops the short sums
+    /// too: they hold its estimates of the old mounting.
+    fn restart(&mut self, accumulated: bool) {
         self.len = 0;
         self.head = 0;
+        if accumulated {
+            self.short = EvidenceSum::default();
+            self.short_axis = EvidenceSum::default();
+        }
         self.long = self.short;
         self.long_axis = self.short_axis;
         if self.cfg.mode == SmootherMode::Fusion {
@@ -278,7 +288,7 @@ impl Smoother {
     /// Process one raw output.
     pub fn update(&mut self, raw: &RawYaw) -> YawEstimate {
         if raw.is_remount() {
-            self.restart();
+            self.restart(raw.is_accumulated());
         }
         let has_window = raw.flags & RAW_FLAG_WINDOW != 0;
         let state = if !has_window {

@@ -681,7 +681,7 @@ fn a_reset_at_the_change_forgets_the_old_mounting_at_once() {
     use mountnet_core::eval::{run_drive, summarise_change, time_to_stay_under, Change};
     let Some(drive) = city_drive_0027() else { return };
     let run_with = |cfg: &PipelineConfig, reset: bool| {
-        let change = Change { at_s: 230.0, second_deg: 70.0, reset };
+        let change = Change { at_s: 230.0, second_deg: 70.0, reset, turn_s: 0.0 };
         run_drive(&drive, "kitti", 0.0, 0.0, Some(change), cfg, &mountnet_core::pipeline::make_estimator).unwrap_or_else(|e| panic!("{e}"))
     };
     let run = |reset: bool| run_with(&PipelineConfig::default(), reset);

@@ -7,55 +7,35 @@
 //! [`mountnet_model::synth`] (default settings, seeds 0..DRIVES, default 30;
 //! 300 s each, mounting yaw 0, a turn-on gyro bias of up to 0.01 rad/s with a
 //! random walk, a residual tilt of up to 3°, scale errors), preprocessed as
-//! the pipeline does and run through its inference stage with [`Classical`]
+//! the pipeline does and run through its inference stage with [`mountnet_core::estimator::Classical`]
 //! (yaw-rate bias learner and motion detector included). For
 //! each detector setting it prints the drives with a declared re-mount, the
 //! declarations in all, and the mean |final raw estimate| (the true mounting
 //! is 0). The settings are the README's ("Faster re-mount detection").
 
-use mountnet_core::estimator::{Classical, ClassicalConfig};
+mod study;
+
+use mountnet_core::estimator::ClassicalConfig;
 use mountnet_core::level::LevelConfig;
-use mountnet_core::pipeline::{InferStage, PipelineConfig, Stage};
-use mountnet_core::preprocess::Preprocessor;
 use mountnet_model::synth::{synth_drive, SynthConfig};
 
 /// One drive through the pipeline's preprocessing and inference stages with
 /// `cfg` and the leveller's `level`: the re-mounts declared and
 /// |final raw estimate|, degrees.
 fn run(samples: &[mountnet_core::message::ImuSample], cfg: ClassicalConfig, level: LevelConfig) -> (usize, f64) {
-    let mut pc = PipelineConfig::default();
-    pc.preprocess.level = level;
-    let mut pre = Preprocessor::new(pc.preprocess);
-    let mut infer = InferStage::new(Box::new(Classical::new(cfg)), pc.motion);
-    let (mut levelled, mut raw) = (Vec::new(), Vec::new());
     let (mut declared, mut last) = (0, None);
-    for s in samples {
-        levelled.clear();
-        pre.push(s, &mut levelled);
-        for l in &levelled {
-            raw.clear();
-            infer.push(l, &mut raw);
-            for r in &raw {
-                declared += r.is_remount() as usize;
-                last = r.is_valid().then_some(r.yaw_rad).or(last);
-            }
-        }
-    }
+    study::for_each_raw(samples, cfg, level, |r| {
+        declared += r.is_remount() as usize;
+        last = r.is_valid().then_some(r.yaw_rad).or(last);
+    });
     (declared, last.map_or(180.0, |y| (y as f64).to_degrees().abs()))
 }
 
 fn main() {
-    let drives: u64 = match std::env::args().nth(1).map(|a| a.parse()) {
-        None => 30,
-        Some(Ok(n)) if n > 0 => n,
-        Some(_) => {
-            eprintln!("remount_study: the argument is the number of synthetic drives (a positive integer)");
-            std::process::exit(2);
-        }
-    };
+    let drives = study::drives_arg("remount_study", 30);
     let default = ClassicalConfig::default();
     let fast = ClassicalConfig { change_memory_s: 5.0, change_steps: 3, change_restart_s: 5.0, ..default };
-    let none = ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..default };
+    let none = ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, box_turn_deg: 0.0, ..default };
     let level = LevelConfig::default();
     let still_off = LevelConfig { still_bias_memory_s: 0.0, ..level };
     let mean_10 = LevelConfig { bias_memory_s: 10.0, ..level };
@@ -64,6 +44,8 @@ fn main() {
         ("fast preset (short-term 5 s, 3 steps, restarts every 5 s)", fast, level),
         ("restarts every 5 s alone", ClassicalConfig { change_memory_s: 0.0, ..fast }, level),
         ("short-term 5 s, 3 steps alone", ClassicalConfig { change_restart_s: 0.0, ..fast }, level),
+        ("default, box-turn detection off", ClassicalConfig { box_turn_deg: 0.0, ..default }, level),
+        ("box-turn detection alone", ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..default }, level),
         ("default, no yaw-rate noise floor", ClassicalConfig { kinematic_min_yaw_std_rad_s: 0.0, ..default }, level),
         ("no re-mount detection", none, level),
         ("default, no still gyro-bias learner", default, still_off),

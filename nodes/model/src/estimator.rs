@@ -268,14 +268,16 @@ impl Estimator for MountnetEstimator {
         if let Some(h) = self.history.as_mut() {
             h.push(window);
         }
-        if !moving {
-            // Stationary: no information; the smoother holds its estimate.
-            return Evidence::default();
-        }
-        // A re-mount the classical estimator detected restarts the smoother too.
+        // A re-mount the classical estimator detected restarts the smoother
+        // too, even from a window that is not moving (a box turned by hand
+        // while the car stands, [`mountnet_core::box_turn`]).
         let remount = classical.is_some_and(|c| c.remount);
         if remount {
             self.handed_over = false;
+        }
+        if !moving {
+            // Stationary: no information; the smoother holds its estimate.
+            return Evidence { remount, ..Evidence::default() };
         }
         if self.handover {
             let confident = |c: &Evidence| self.handed_over || c.confidence >= self.handover_min_confidence;
