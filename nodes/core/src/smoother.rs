@@ -583,6 +583,33 @@ mod tests {
     }
 
     #[test]
+    fn a_remount_an_accumulating_estimator_declares_drops_the_short_sums() {
+        // An estimator that accumulates (the default model's handover to
+        // the classical statistics) has already restarted or turned its own
+        // memory: its next output is about the new mounting alone.
+        let cfg = SmootherConfig { mode: SmootherMode::Fusion, change_deg: 180.0, ..SmootherConfig::default() };
+        let acc = |deg: f64, remount: bool| {
+            let r = ev(deg, 2.0);
+            RawYaw { flags: r.flags | RAW_FLAG_ACCUMULATED | if remount { RAW_FLAG_REMOUNT } else { 0 }, ..r }
+        };
+        let mut s = Smoother::new(cfg);
+        for _ in 0..200 {
+            s.update(&acc(0.0, false));
+        }
+        // Without the accumulated flag the short sums (5 s) still hold 0°.
+        let mut window_only = s.clone();
+        let e = s.update(&acc(120.0, true));
+        assert!(((e.yaw_rad as f64).to_degrees() - 120.0).abs() < 1e-3, "{}", (e.yaw_rad as f64).to_degrees());
+        assert_eq!((e.state(), s.changes()), (EstimateState::Tracking, 1));
+        let r = ev(120.0, 2.0);
+        let mut u = window_only.update(&RawYaw { flags: r.flags | RAW_FLAG_REMOUNT, ..r });
+        for _ in 0..3 {
+            u = window_only.update(&ev(120.0, 2.0));
+        }
+        assert!(((u.yaw_rad as f64).to_degrees() - 120.0).abs() > 20.0, "{}", (u.yaw_rad as f64).to_degrees());
+    }
+
+    #[test]
     fn quaternion_maps_forward_axis_to_x() {
         // Level sensor mounted at +30°: the vehicle's forward axis is at azimuth 30° in the sensor frame.
         let q = mounting_quaternion(0.0, 0.0, 30f64.to_radians());

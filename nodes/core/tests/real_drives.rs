@@ -711,6 +711,38 @@ fn a_reset_at_the_change_forgets_the_old_mounting_at_once() {
     assert_eq!(s.within_10s, if b_reset <= 10.0 { 1.0 } else { 0.0 });
 }
 
+/// `mountnet eval --change-turn-s`: a box turned by hand in 1 s while it
+/// logs, on the same drive and re-mount as above (+70° at 230 s), but now
+/// the gyro sees the turn ([`mountnet_core::box_turn`]). The classical
+/// estimator turns its statistics with the box, and the smoothed estimate
+/// is within 8° of the new mounting as soon as the turn has ended, and
+/// stays there. With box-turn detection off (`classical.box_turn_deg = 0`),
+/// the statistics' detector takes tens of seconds.
+#[test]
+fn a_box_turn_the_gyro_sees_is_followed_at_once() {
+    use mountnet_core::eval::{run_drive, time_to_stay_under, Change, Run};
+    let Some(drive) = city_drive_0027() else { return };
+    let change = Change { at_s: 230.0, second_deg: 70.0, reset: false, turn_s: 1.0 };
+    let run = |cfg: &PipelineConfig| run_drive(&drive, "kitti", 0.0, 0.0, Some(change), cfg, &mountnet_core::pipeline::make_estimator).unwrap_or_else(|e| panic!("{e}"));
+    let back = |r: &Run| {
+        let after: Vec<_> = r.steps.iter().filter(|s| s.t_s >= 230.0).copied().collect();
+        time_to_stay_under(&after, 8.0).map(|t| t - 230.0)
+    };
+    let seen = run(&PipelineConfig::default());
+    let mut off = PipelineConfig::default();
+    off.classical.box_turn_deg = 0.0;
+    let unseen = run(&off);
+    let (b_seen, b_off) = (back(&seen).expect("the box turn is followed"), back(&unseen));
+    eprintln!("back under 8° after a 1 s box turn: {b_seen:.1} s; with box-turn detection off {b_off:?} s");
+    // The turn takes 1 s and ends 0.5 s later (`box_turn::QUIET_S`); the
+    // next step's output (every 0.5 s) is the turned estimate.
+    assert!(b_seen <= 2.5, "back under 8° after {b_seen:.1} s");
+    assert!(b_off.is_none_or(|b| b > 10.0), "with box-turn detection off back after {b_off:?} s");
+    // Before the turn it changes nothing.
+    let before = |r: &Run| r.steps.iter().filter(|s| s.t_s < 229.5).map(|s| s.yaw_deg).collect::<Vec<_>>();
+    assert_eq!(before(&seen), before(&unseen));
+}
+
 /// A constant yaw-rate bias (an uncalibrated MEMS gyro's) added to real
 /// drives: over the second half of the drive the estimate stays near the
 /// unbiased drive's (mean difference) with the learner, and without it the
