@@ -51,6 +51,7 @@ fn main() {
         ("default, no still gyro-bias learner", default, still_off),
         ("fast preset, no still gyro-bias learner", fast, still_off),
         ("no re-mount detection, no still gyro-bias learner", none, still_off),
+        ("default, box-turn off, no still gyro-bias learner", ClassicalConfig { box_turn_deg: 0.0, ..default }, still_off),
         ("default, horizontal gyro-bias memory 10 s", default, mean_10),
         ("fast preset, horizontal gyro-bias memory 10 s", fast, mean_10),
         ("no re-mount detection, horizontal gyro-bias memory 10 s", none, mean_10),
