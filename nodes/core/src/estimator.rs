@@ -269,7 +269,7 @@ impl Default for ClassicalConfig {
             min_turning_s: 8.0,
             turns_alone_min_turning_s: 15.0,
             box_turn_deg: 15.0,
-            box_turn_max_s: 2.0,
+            box_turn_max_s: 4.0,
             box_turn_force_ratio: 0.4,
         }
     }
