@@ -352,6 +352,38 @@ fn eval_gyro_bias_is_added_to_every_sample_and_checked() {
     std::fs::remove_dir_all(&d2).ok();
 }
 
+/// `eval --change-turn-s S`: the change runs turn the box over S seconds and
+/// the gyro sees it; the report says so, the constant runs are the same, the
+/// change runs are followed differently from the instant unseen change, and
+/// a value out of range or with `--reset-at-change` is a one-line error.
+#[test]
+fn eval_change_turn_is_seen_by_the_gyro_and_checked() {
+    let data = root().join("recordings");
+    let eval = |dir: &std::path::Path, extra: &[&str]| {
+        let mut args = vec!["eval", "--data", data.to_str().unwrap(), "--rotations", "1", "--seed", "7", "--no-plots", "--out", dir.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        mountnet(&args)
+    };
+    let (d, d2) = (tmpdir("eval-turn0"), tmpdir("eval-turn"));
+    let (instant, seen) = (eval(&d, &[]), eval(&d2, &["--change-turn-s", "1"]));
+    assert!(instant.status.success() && seen.status.success(), "{}", String::from_utf8_lossy(&seen.stderr));
+    let table = String::from_utf8_lossy(&seen.stdout);
+    assert!(table.contains("the box turned in 1 s, seen"), "{table}");
+    let read = |dir: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap() };
+    let (r0, r1) = (read(&d), read(&d2));
+    assert_eq!((r0["change_turn_s"].as_f64(), r1["change_turn_s"].as_f64()), (Some(0.0), Some(1.0)));
+    assert_eq!(r0["overall"], r1["overall"]);
+    assert_eq!(r1["change"]["runs"].as_u64(), Some(2));
+    assert_ne!(r0["change"]["after_change"], r1["change"]["after_change"], "a turn the gyro saw changed nothing after the change");
+    for bad in [&["--change-turn-s", "11"][..], &["--change-turn-s", "nan"], &["--change-turn-s", "1", "--reset-at-change"]] {
+        let out = eval(&d, bad);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains("--change-turn-s") && !err.contains("panicked"), "{bad:?}: {err}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+    std::fs::remove_dir_all(&d2).ok();
+}
+
 /// Inputs found by the MCAP fuzzer: a 29- or 35-byte file whose string length
 /// field says 3 GiB. Run under a 1 GiB address-space limit, as on a small edge
 /// box: the reader must refuse them with a one-line error, not try to allocate.
