@@ -324,19 +324,22 @@ fn eval_writes_table_json_and_plots() {
     std::fs::remove_dir_all(&d3).ok();
 }
 
+/// `mountnet eval` over the two recordings, one rotation, seed 7, into `dir`,
+/// with `extra` arguments.
+fn eval_recordings(dir: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    let data = root().join("recordings");
+    let mut args = vec!["eval", "--data", data.to_str().unwrap(), "--rotations", "1", "--seed", "7", "--no-plots", "--out", dir.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    mountnet(&args)
+}
+
 /// `eval --gyro-bias X,Y,Z`: the report says what was added, a yaw-rate bias
 /// moves the estimates of the two recordings (they never stand still, so
 /// nothing can learn it), and a malformed value is a one-line error.
 #[test]
 fn eval_gyro_bias_is_added_to_every_sample_and_checked() {
-    let data = root().join("recordings");
-    let eval = |dir: &std::path::Path, extra: &[&str]| {
-        let mut args = vec!["eval", "--data", data.to_str().unwrap(), "--rotations", "1", "--seed", "7", "--no-plots", "--out", dir.to_str().unwrap()];
-        args.extend_from_slice(extra);
-        mountnet(&args)
-    };
     let (d, d2) = (tmpdir("eval-bias0"), tmpdir("eval-bias"));
-    let (plain, biased) = (eval(&d, &[]), eval(&d2, &["--gyro-bias", "0,0,-0.05"]));
+    let (plain, biased) = (eval_recordings(&d, &[]), eval_recordings(&d2, &["--gyro-bias", "0,0,-0.05"]));
     assert!(plain.status.success() && biased.status.success(), "{}", String::from_utf8_lossy(&biased.stderr));
     let read = |dir: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap() };
     let (r0, r1) = (read(&d), read(&d2));
@@ -344,7 +347,7 @@ fn eval_gyro_bias_is_added_to_every_sample_and_checked() {
     assert_eq!(r1["gyro_bias_rad_s"], serde_json::json!([0.0, 0.0, -0.05]));
     assert_ne!(r0["overall"]["smoothed"], r1["overall"]["smoothed"], "a 0.05 rad/s yaw-rate bias changed nothing");
     for bad in ["0,1", "0,0,nan"] {
-        let out = eval(&d, &["--gyro-bias", bad]);
+        let out = eval_recordings(&d, &["--gyro-bias", bad]);
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && err.contains("--gyro-bias") && err.contains("three finite rates") && !err.contains("panicked"), "{bad}: {err}");
     }
@@ -358,14 +361,8 @@ fn eval_gyro_bias_is_added_to_every_sample_and_checked() {
 /// a value out of range or with `--reset-at-change` is a one-line error.
 #[test]
 fn eval_change_turn_is_seen_by_the_gyro_and_checked() {
-    let data = root().join("recordings");
-    let eval = |dir: &std::path::Path, extra: &[&str]| {
-        let mut args = vec!["eval", "--data", data.to_str().unwrap(), "--rotations", "1", "--seed", "7", "--no-plots", "--out", dir.to_str().unwrap()];
-        args.extend_from_slice(extra);
-        mountnet(&args)
-    };
     let (d, d2) = (tmpdir("eval-turn0"), tmpdir("eval-turn"));
-    let (instant, seen) = (eval(&d, &[]), eval(&d2, &["--change-turn-s", "1"]));
+    let (instant, seen) = (eval_recordings(&d, &[]), eval_recordings(&d2, &["--change-turn-s", "1"]));
     assert!(instant.status.success() && seen.status.success(), "{}", String::from_utf8_lossy(&seen.stderr));
     let table = String::from_utf8_lossy(&seen.stdout);
     assert!(table.contains("the box turned in 1 s, seen"), "{table}");
@@ -376,7 +373,7 @@ fn eval_change_turn_is_seen_by_the_gyro_and_checked() {
     assert_eq!(r1["change"]["runs"].as_u64(), Some(2));
     assert_ne!(r0["change"]["after_change"], r1["change"]["after_change"], "a turn the gyro saw changed nothing after the change");
     for bad in [&["--change-turn-s", "11"][..], &["--change-turn-s", "nan"], &["--change-turn-s", "1", "--reset-at-change"]] {
-        let out = eval(&d, bad);
+        let out = eval_recordings(&d, bad);
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && err.contains("--change-turn-s") && !err.contains("panicked"), "{bad:?}: {err}");
     }
