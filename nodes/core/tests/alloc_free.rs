@@ -1,5 +1,7 @@
 //! The hot path allocates nothing: after a warm-up, `Pipeline::push` with an
-//! output Vec that has enough capacity makes no heap allocation.
+//! output Vec that has enough capacity makes no heap allocation, also
+//! through a box turned by hand in the measured phase (the classical
+//! estimator's snapshot and turn of its statistics, `box_turn`).
 //!
 //! The counting global allocator is in `support/counting_alloc.rs`.
 
@@ -17,8 +19,10 @@ use counting_alloc::{ALLOCS, ARMED, BYTES, REALLOCS};
 #[test]
 fn pipeline_push_is_allocation_free_after_warm_up() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recordings/kitti_2011_10_03_drive_0047.mcap");
-    let samples = read_drive_mcap(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).samples;
+    let mut samples = read_drive_mcap(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).samples;
     let t0 = samples[0].t_ns;
+    // The box is turned by +60° in 1 s at 50 s, and the gyro sees it.
+    assert!(mountnet_core::convention::rotate_samples_with_turn(&mut samples, 0.0, 60.0, t0 + 50_000_000_000, 1.0));
     let split = samples.iter().position(|s| s.t_ns - t0 >= 20_000_000_000).expect("drive shorter than 20 s");
     let (warm, rest) = samples.split_at(split);
 
@@ -55,5 +59,9 @@ fn pipeline_push_is_allocation_free_after_warm_up() {
     // The measured phase must do real work (windows, estimates, smoothing).
     assert!(out.len() > 100, "only {} estimates in the measured phase", out.len());
     assert!(out.iter().any(|e| e.yaw_rad.is_finite()), "no finite estimate in the measured phase");
+    // The box turn was followed: the estimate moved by the turn.
+    let yaw_at = |t_s: u64| out.iter().rev().find(|e| e.t_ns <= t0 + t_s * 1_000_000_000 && e.yaw_rad.is_finite()).map(|e| (e.yaw_rad as f64).to_degrees()).expect("an estimate");
+    let moved = (yaw_at(80) - yaw_at(49) + 540.0).rem_euclid(360.0) - 180.0;
+    assert!((moved - 60.0).abs() < 5.0, "the estimate moved by {moved:.1}° over the box turn of 60°");
     assert_eq!((allocs, reallocs), (0, 0), "Pipeline::push allocated on the hot path ({bytes} bytes)");
 }
