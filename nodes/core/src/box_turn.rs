@@ -150,7 +150,7 @@ mod tests {
         // 40° in 1 s (a half sine of rate), then nothing.
         let d = 40f64.to_radians();
         let rate = |t: f64| if (2.0..3.0).contains(&t) { d * std::f64::consts::FRAC_PI_2 * (std::f64::consts::PI * (t - 2.0)).sin() } else { 0.0 };
-        let spins = run(6.0, rate, |_| [0.0, 0.0], 4.0);
+        let spins = run(6.0, rate, |_| [0.0, 0.0], 2.0);
         assert_eq!(spins.len(), 1, "{spins:?}");
         assert!((spins[0].angle - d).abs() < 0.05 * d, "angle {}", spins[0].angle.to_degrees());
         assert!(spins[0].is_box_turn(15.0, 0.3, None));
@@ -162,7 +162,7 @@ mod tests {
     fn a_car_turn_feels_its_centripetal_force() {
         // A 1.5 s turn at full lock and a crawl: 0.4 rad/s at 2 m/s (r = 5 m), lateral 0.8 m/s².
         let rate = |t: f64| if (1.0..2.5).contains(&t) { 0.4 } else { 0.0 };
-        let spins = run(5.0, rate, |t| [0.0, 2.0 * rate(t)], 4.0);
+        let spins = run(5.0, rate, |t| [0.0, 2.0 * rate(t)], 2.0);
         assert_eq!(spins.len(), 1);
         assert!((spins[0].angle - 0.6).abs() < 0.03, "{:?}", spins[0]);
         assert!(!spins[0].is_box_turn(15.0, 0.3, None), "{:?}", spins[0]);
@@ -170,17 +170,17 @@ mod tests {
         // it would feel nothing, but its whole force is still a car's.
         assert!(!spins[0].is_box_turn(15.0, 0.3, Some([1.0, 0.0])), "{:?}", spins[0]);
         // Without the force it would have been one.
-        assert!(run(5.0, rate, |_| [0.0, 0.0], 4.0)[0].is_box_turn(15.0, 0.3, None));
+        assert!(run(5.0, rate, |_| [0.0, 0.0], 2.0)[0].is_box_turn(15.0, 0.3, None));
     }
 
     #[test]
     fn a_long_turn_is_the_car_and_small_or_slow_turns_are_nothing() {
         // 90° at 0.3 rad/s takes 5 s: longer than max_s.
-        assert!(run(10.0, |t| if t < 5.2 { 0.3 } else { 0.0 }, |_| [0.0, 0.0], 4.0).is_empty());
+        assert!(run(10.0, |t| if t < 5.2 { 0.3 } else { 0.0 }, |_| [0.0, 0.0], 2.0).is_empty());
         // 10° quickly: reported, but below min_deg.
-        let s = run(3.0, |t| if t < 0.5 { 10f64.to_radians() / 0.5 } else { 0.0 }, |_| [0.0, 0.0], 4.0);
+        let s = run(3.0, |t| if t < 0.5 { 10f64.to_radians() / 0.5 } else { 0.0 }, |_| [0.0, 0.0], 2.0);
         assert!(!s[0].is_box_turn(15.0, 0.3, None));
         // A lane change's 0.1 rad/s never starts one.
-        assert!(run(10.0, |_| 0.1, |_| [0.0, 0.0], 4.0).is_empty());
+        assert!(run(10.0, |_| 0.1, |_| [0.0, 0.0], 2.0).is_empty());
     }
 }

@@ -88,7 +88,10 @@ pub fn rotate_samples_with_change(
 /// seconds from `t_change_ns` (0 = instant and unseen): the rotation follows
 /// a smooth step from `first_deg` to `second_deg` (the short way round), and
 /// the gyro measures the box's turn. Rotating the readings by θ about up is
-/// the box turning by −θ, so the gyro reads R(θ)·ω − θ̇·up.
+/// the box turning by −θ, so the gyro reads R(θ)·ω − θ̇·up, with θ̇ the mean
+/// rate over the interval since the previous sample (as a gyro that
+/// averages between samples reads it): the readings integrate to the whole
+/// turn exactly, however few samples it spans.
 pub fn rotate_samples_with_turn(samples: &mut [ImuSample], first_deg: f64, second_deg: f64, t_change_ns: u64, turn_s: f64) -> bool {
     let Some(up) = mean_specific_force(samples) else { return false };
     let axis = up.normalize();
@@ -96,21 +99,30 @@ pub fn rotate_samples_with_turn(samples: &mut [ImuSample], first_deg: f64, secon
     let r2 = rotation_about(&up, second_deg);
     let delta = wrap_deg(second_deg - first_deg);
     let turn_ns = (turn_s.max(0.0) * 1e9) as u64;
+    let end_ns = t_change_ns + turn_ns;
+    // Smooth step: θ(t) = first + δ·(3u² − 2u³), u = (t − t_change)/T in [0, 1].
+    let theta = |t_ns: u64| {
+        let u = (t_ns.clamp(t_change_ns, end_ns) - t_change_ns) as f64 / turn_ns.max(1) as f64;
+        first_deg + delta * u * u * (3.0 - 2.0 * u)
+    };
+    let mut prev_ns: Option<u64> = None;
     for s in samples.iter_mut() {
-        if s.t_ns < t_change_ns {
+        let t = s.t_ns;
+        if t < t_change_ns {
             rotate_sample(s, &r1);
-        } else if s.t_ns >= t_change_ns + turn_ns {
+        } else if t >= end_ns {
             rotate_sample(s, &r2);
         } else {
-            // Smooth step u ∈ [0, 1): θ = first + δ·(3u² − 2u³), θ̇ = δ·6u(1 − u)/T.
-            let u = (s.t_ns - t_change_ns) as f64 / turn_ns as f64;
-            let theta = first_deg + delta * u * u * (3.0 - 2.0 * u);
-            let rate = (delta * 6.0 * u * (1.0 - u) / turn_s).to_radians();
-            rotate_sample(s, &rotation_about(&up, theta));
+            rotate_sample(s, &rotation_about(&up, theta(t)));
+        }
+        // The turn's share of the interval since the previous sample.
+        if let Some(p) = prev_ns.filter(|&p| turn_ns > 0 && t > p && p < end_ns && t > t_change_ns) {
+            let rate = ((theta(t) - theta(p)) / ((t - p) as f64 * 1e-9)).to_radians();
             for (g, a) in s.gyro.iter_mut().zip(axis.iter()) {
                 *g -= (rate * a) as f32;
             }
         }
+        prev_ns = Some(t);
     }
     true
 }
@@ -138,7 +150,9 @@ mod tests {
         assert!(rotate_samples_with_turn(&mut seen, 10.0, 70.0, 1_000_000_000, 1.0));
         assert!(rotate_samples_with_change(&mut instant, 10.0, 70.0, 1_000_000_000));
         assert_eq!(seen[..100], instant[..100]);
-        assert_eq!(seen[200..], instant[200..]);
+        // The sample at the turn's end reads its last 10 ms; the rest are the same.
+        assert_eq!(seen[200].acc, instant[200].acc);
+        assert_eq!(seen[201..], instant[201..]);
         // The readings turned by +60° (the box by −60°): the gyro integrates to −60° about up.
         let turned: f64 = seen.iter().map(|s| s.gyro[2] as f64 * 0.01).sum::<f64>().to_degrees();
         assert!((turned + 60.0).abs() < 0.5, "the gyro saw {turned}°");
@@ -146,6 +160,12 @@ mod tests {
         let a = seen[150].acc;
         let mid = (a[1] as f64).atan2(a[0] as f64).to_degrees();
         assert!((mid - 40.0).abs() < 1.0, "{mid}");
+        // A fast turn over few samples (0.5 s at 10 Hz: five intervals)
+        // still integrates to the whole turn.
+        let mut coarse: Vec<_> = (0..30).map(|i| ImuSample { t_ns: i * 100_000_000, acc: [if i % 2 == 0 { 0.5 } else { -0.5 }, 0.0, 9.8], ..Default::default() }).collect();
+        assert!(rotate_samples_with_turn(&mut coarse, 0.0, 100.0, 1_000_000_000, 0.5));
+        let turned: f64 = coarse.iter().map(|s| s.gyro[2] as f64 * 0.1).sum::<f64>().to_degrees();
+        assert!((turned + 100.0).abs() < 0.01, "the gyro saw {turned}° of a 100° turn");
         // The short way round: 170° to -170° is a 20° turn.
         let mut w = mk();
         assert!(rotate_samples_with_turn(&mut w, 170.0, -170.0, 1_000_000_000, 1.0));

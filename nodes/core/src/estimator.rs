@@ -269,7 +269,7 @@ impl Default for ClassicalConfig {
             min_turning_s: 8.0,
             turns_alone_min_turning_s: 15.0,
             box_turn_deg: 15.0,
-            box_turn_max_s: 4.0,
+            box_turn_max_s: 2.0,
             box_turn_force_ratio: 0.4,
         }
     }
@@ -900,15 +900,17 @@ impl Classical {
         }
     }
 
-    /// Follow fast rotations about up in the window's fresh samples; true
-    /// when one was the box turning in its holder, and every statistic has
-    /// been turned with it ([`ClassicalConfig::box_turn_deg`]).
-    fn follow_box_turn(&mut self, window: &Window) -> bool {
+    /// Follow fast rotations about up in the window's fresh samples. When
+    /// one was the box turning in its holder, every statistic has been
+    /// turned with it ([`ClassicalConfig::box_turn_deg`]), and the result is
+    /// how many of the fresh samples (up to the turn's end) must not be
+    /// added: they were logged in a turning frame.
+    fn follow_box_turn(&mut self, window: &Window) -> Option<usize> {
         if self.cfg.box_turn_deg <= 0.0 {
-            return false;
+            return None;
         }
-        let mut turned = false;
-        for s in window.fresh() {
+        let mut turned = None;
+        for (i, s) in window.fresh().iter().enumerate() {
             let was_spinning = self.box_turn.spinning();
             let spin = self.box_turn.push(s[0] as f64, s[1] as f64, s[5] as f64, self.cfg.box_turn_max_s);
             if !was_spinning && self.box_turn.spinning() {
@@ -938,7 +940,7 @@ impl Classical {
                 c.disagree = 0;
             }
             self.changes += 1;
-            turned = true;
+            turned = Some(i + 1);
         }
         turned
     }
@@ -1007,10 +1009,13 @@ impl Estimator for Classical {
     fn update(&mut self, window: &Window, moving: bool) -> Evidence {
         // The band-pass runs on every sample, so that its state stays continuous.
         let n = if self.cfg.vertical_correlation_steps > 0.0 { self.band.run(window, &self.cfg, &mut self.band_out) } else { 0 };
-        let mut remount = self.follow_box_turn(window);
+        let turned = self.follow_box_turn(window);
+        let mut remount = turned.is_some();
         if moving {
             self.schedule_restart(window.fresh().len() as f64 / OUTPUT_RATE_HZ);
             let fresh = if self.cfg.lowpass_s > 0.0 { lowpass(window, self.cfg.lowpass_s, &mut self.lowpassed) } else { window.fresh() };
+            // After a box turn, only the samples from its end on.
+            let fresh = &fresh[turned.unwrap_or(0).min(fresh.len())..];
             let band = &self.band_out[..n];
             let kin = self.kin;
             let gap = self.segment != Some(window.segment);
