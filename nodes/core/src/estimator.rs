@@ -614,11 +614,6 @@ impl Kinematic {
     /// Forward angle, its variance (rad²) and the sign's vote (the fitted
     /// mean speed over its σ); none before the sign is voted.
     fn estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64, f64)> {
-        self.fit(cfg).map(|(psi, var, vote, _)| (psi, var, vote))
-    }
-
-    /// [`Kinematic::estimate`] and the fitted mean speed, m/s.
-    fn fit(&self, cfg: &ClassicalConfig) -> Option<(f64, f64, f64, f64)> {
         let (oq, ov, ow2) = self.open_parts();
         let q = [self.q[0] + oq[0], self.q[1] + oq[1], self.q[2] + oq[2]];
         let v = [self.v[0] + ov[0], self.v[1] + ov[1]];
@@ -643,7 +638,7 @@ impl Kinematic {
         if vote < cfg.kinematic_min_vote {
             return None;
         }
-        Some((uy.atan2(ux), sigma2 / (l1 - l0), vote, speed))
+        Some((uy.atan2(ux), sigma2 / (l1 - l0), vote))
     }
 
     /// Turn the closed segments' statistics with the box by `angle`
@@ -918,8 +913,7 @@ impl Classical {
                 self.before_spin = Some(Snapshot { long: self.long.clone(), short: self.short.stats.clone(), restarts: self.restarts.clone().map(|c| c.stats) });
             }
             let Some(spin) = spin else { continue };
-            let before = self.before_spin.take();
-            let Some(before) = before else { continue };
+            let Some(before) = self.before_spin.take() else { continue };
             // The lateral axis of a good estimate from before the turn.
             let lateral = before.long.estimate(&self.cfg).filter(|&(_, var)| var <= LATERAL_MAX_SIGMA_RAD.powi(2)).map(|(psi, _)| [-psi.sin(), psi.cos()]);
             if !spin.is_box_turn(self.cfg.box_turn_deg, self.cfg.box_turn_force_ratio, lateral) {

@@ -45,7 +45,7 @@ fn main() {
         ("restarts every 5 s alone", ClassicalConfig { change_memory_s: 0.0, ..fast }, level),
         ("short-term 5 s, 3 steps alone", ClassicalConfig { change_restart_s: 0.0, ..fast }, level),
         ("default, box-turn detection off", ClassicalConfig { box_turn_deg: 0.0, ..default }, level),
-        ("box-turn detection alone", ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..default }, level),
+        ("box-turn detection alone", ClassicalConfig { box_turn_deg: default.box_turn_deg, ..none }, level),
         ("default, no yaw-rate noise floor", ClassicalConfig { kinematic_min_yaw_std_rad_s: 0.0, ..default }, level),
         ("no re-mount detection", none, level),
         ("default, no still gyro-bias learner", default, still_off),
