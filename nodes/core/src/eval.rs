@@ -286,8 +286,10 @@ pub fn summarise(runs: &[&Run]) -> Summary {
     let at = REPORT_TIMES_S
         .iter()
         .map(|&t| {
-            let of = runs.iter().filter(|r| r.steps.last().is_some_and(|s| s.t_s >= t - 1e-9)).count();
-            let errs: Vec<f64> = runs.iter().filter_map(|r| error_at(&r.steps, t)).collect();
+            // Only the runs that reach `t`: a shorter run's last error is not its error at `t`.
+            let reach: Vec<&&Run> = runs.iter().filter(|r| r.steps.last().is_some_and(|s| s.t_s >= t - 1e-9)).collect();
+            let of = reach.len();
+            let errs: Vec<f64> = reach.iter().filter_map(|r| error_at(&r.steps, t)).collect();
             let n = errs.len();
             let mean = if n > 0 { errs.iter().sum::<f64>() / n as f64 } else { f64::NAN };
             let std = if n > 0 { (errs.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n as f64).sqrt() } else { f64::NAN };
@@ -371,5 +373,23 @@ mod tests {
         let t = TimeStats::of(&[Some(1.0), None, Some(3.0)]);
         assert_eq!(t.median_s, Some(3.0));
         assert!((t.fraction - 2.0 / 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_error_at_a_time_counts_only_the_runs_that_reach_it() {
+        // A 12 s run that ends 50° off must not count as "50° at 20 s".
+        let run = |steps: Vec<TraceStep>| Run { drive: "d".into(), group: "g".into(), rotation_deg: 0.0, change: None, steps, stats: Default::default() };
+        let long = run((1..=60).map(|k| step(k as f64 * 0.5, Some(2.0))).collect());
+        let short = run((1..=24).map(|k| step(k as f64 * 0.5, Some(50.0))).collect());
+        let s = summarise(&[&long, &short]);
+        let at = |t: f64| s.at.iter().find(|a| a.t_s == t).unwrap();
+        assert_eq!((at(10.0).n, at(10.0).of), (2, 2));
+        assert!((at(10.0).mean - 26.0).abs() < 1e-9);
+        assert_eq!((at(20.0).n, at(20.0).of), (1, 1), "the short run was counted at 20 s");
+        assert!((at(20.0).mean - 2.0).abs() < 1e-9);
+        // The error curve agrees with the summary at the reported times.
+        let c = error_curve(&[long, short], 20.0);
+        let c20 = c.iter().find(|a| (a.t_s - 20.0).abs() < 1e-9).unwrap();
+        assert_eq!((c20.n, c20.of), (1, 1));
     }
 }
