@@ -8,6 +8,7 @@ use clap::Args;
 use mountnet_core::convention::{rotate_samples, wrap_deg};
 use mountnet_core::drive::Drive;
 use mountnet_core::eval::{to_trace, TraceStep};
+use mountnet_core::level::LevelState;
 use mountnet_core::mcap_io::read_drive;
 use mountnet_core::pipeline::{Pipeline, PipelineConfig};
 use mountnet_core::preprocess::PreprocessStats;
@@ -29,6 +30,10 @@ pub struct EstimateArgs {
     /// Print one JSON object per line, one per 0.5 s step.
     #[arg(long)]
     pub json: bool,
+    /// Start the levelling from this level-state file, as the preprocess
+    /// node does with `[state] level_file` (the file is only read).
+    #[arg(long, value_name = "FILE")]
+    pub level_state: Option<PathBuf>,
     #[command(flatten)]
     pub csv: CsvArgs,
 }
@@ -88,6 +93,10 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
     let (cfg, model) = a.model.resolve().map_err(anyhow::Error::msg)?;
     let factory = |c: &PipelineConfig| mountnet_model::make_estimator_from(c, model.as_ref());
     let mut pipeline = Pipeline::with_factory(&cfg, &factory).map_err(anyhow::Error::msg)?;
+    if let Some(p) = &a.level_state {
+        let state = LevelState::load(p).map_err(anyhow::Error::msg)?.ok_or_else(|| anyhow::anyhow!("{}: no such level-state file", p.display()))?;
+        pipeline.warm_start_level(state);
+    }
     let est = pipeline.run(&drive.samples);
     let t0 = drive.samples.first().map(|s| s.t_ns).unwrap_or(0);
     let truth = drive.meta.base_mount_deg().map(|b| wrap_deg(b + a.rotate_deg.unwrap_or(0.0)));
@@ -101,6 +110,9 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
             writeln!(out)?;
         }
         out.flush().context("writing to stdout")?;
+        if a.level_state.is_some() {
+            eprintln!("{}", pipeline.warm_start_outcome());
+        }
         eprintln!("{}", describe_drops(&stats));
         return Ok(());
     }
@@ -131,6 +143,7 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
     let stationary = steps.iter().filter(|s| s.state == mountnet_core::message::EstimateState::Stationary).count();
     writeln!(out, "steps:      {} ({} tracking, {} stationary)", steps.len(), moving, stationary)?;
     writeln!(out, "gyro:       {} (taken off every window)", pipeline.yaw_rate_bias())?;
+    writeln!(out, "level:      {}", pipeline.warm_start_outcome())?;
     writeln!(out, "input:      {}", describe_drops(&stats))?;
     out.flush()?;
     Ok(())

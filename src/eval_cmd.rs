@@ -6,9 +6,12 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use mountnet_core::convention::angle_diff_deg;
+use mountnet_core::convention::{angle_diff_deg, mean_specific_force};
 use mountnet_core::eval::{error_curve, fnv1a, run_drive, Change, summarise, summarise_change, ChangeSummary, Run, Summary};
-use mountnet_core::pipeline::PipelineConfig;
+use mountnet_core::level::{LevelState, WarmStart};
+use mountnet_core::drive::Drive;
+use mountnet_core::pipeline::{level_save_due, PipelineConfig};
+use mountnet_core::preprocess::Preprocessor;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
@@ -65,6 +68,22 @@ pub struct EvalArgs {
     /// observable from gravity, so levelling cannot remove it.
     #[arg(long, value_delimiter = ',', value_name = "X,Y,Z", allow_negative_numbers = true)]
     pub gyro_bias: Option<Vec<f32>>,
+    /// Restart the pipeline at half of every drive, as after a crash or a
+    /// power cut while driving, and evaluate from the restart on (the
+    /// mid-drive change runs are not made). `cold`: the levelling starts
+    /// from the first sample, as without `[state] level_file`; `warm`: from
+    /// the level state the first half left at its last save (every 30 s of
+    /// levelling, as the preprocess node saves it). The estimator and the
+    /// smoother start afresh in both. Drives whose first half is too short
+    /// to leave a state are skipped in both, so the two compare the same runs.
+    #[arg(long, value_name = "cold|warm")]
+    pub restart_mid_drive: Option<Restart>,
+    /// A diagnostic: start every run's levelling settled (its time constant
+    /// `tau_s` of weight) on the drive's own mean specific force, a perfect
+    /// start-up tilt that no real box knows. Measures what the start-up tilt
+    /// costs the estimators.
+    #[arg(long)]
+    pub level_from_drive_mean: bool,
     #[command(flatten)]
     pub csv: CsvArgs,
 }
@@ -105,6 +124,11 @@ struct Report {
     change_turn_s: f64,
     /// The gyro bias added to every sample (`--gyro-bias`), rad/s.
     gyro_bias_rad_s: Option<Vec<f32>>,
+    /// `--restart-mid-drive`, and how many runs' levelling started from
+    /// the saved state, rejected it, or started cold.
+    restart_mid_drive: Option<(Restart, WarmCounts)>,
+    /// `--level-from-drive-mean` (a diagnostic).
+    level_from_drive_mean: bool,
     per_drive: Vec<DriveRow>,
     error_curve: Vec<mountnet_core::eval::AtTime>,
 }
@@ -122,6 +146,56 @@ pub fn find_drives(dir: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// How [`EvalArgs::restart_mid_drive`] restarts the levelling.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Restart {
+    /// From the first sample after the restart.
+    Cold,
+    /// From the level state saved before it.
+    Warm,
+}
+
+/// Cut `drive` at half its length for [`EvalArgs::restart_mid_drive`]: the
+/// second half, and the level state the first half left at its last save
+/// ([`level_save_due`], the preprocess node's cadence); none if it
+/// never had a state to save.
+fn restart_at_half(drive: &Drive, cfg: &PipelineConfig) -> Option<(Drive, LevelState)> {
+    let t0 = drive.samples.first()?.t_ns;
+    let half = t0 + (drive.duration_s() / 2.0 * 1e9) as u64;
+    let at = drive.samples.iter().position(|s| s.t_ns >= half)?;
+    let mut pre = Preprocessor::new(cfg.preprocess);
+    let (mut out, mut saved) = (Vec::new(), None::<LevelState>);
+    for s in &drive.samples[..at] {
+        out.clear();
+        pre.push(s, &mut out);
+        if let Some(st) = pre.leveler().state().filter(|st| level_save_due(saved.map(|s| s.levelled_s), st)) {
+            saved = Some(st);
+        }
+    }
+    let second = Drive { meta: drive.meta.clone(), samples: drive.samples[at..].to_vec(), speed: drive.speed.get(at..).map(<[f32]>::to_vec).unwrap_or_default() };
+    Some((second, saved?))
+}
+
+/// How the levelling of the runs started ([`EvalArgs::restart_mid_drive`]).
+#[derive(Serialize)]
+struct WarmCounts {
+    used: usize,
+    rejected: usize,
+    cold: usize,
+}
+
+impl WarmCounts {
+    fn of(runs: &[Run]) -> WarmCounts {
+        let count = |f: fn(&WarmStart) -> bool| runs.iter().filter(|r| f(&r.warm_start)).count();
+        WarmCounts {
+            used: count(|w| matches!(w, WarmStart::Used { .. })),
+            rejected: count(|w| matches!(w, WarmStart::Rejected { .. })),
+            cold: count(|w| matches!(w, WarmStart::Cold | WarmStart::Pending(_))),
+        }
+    }
 }
 
 /// Run the command.
@@ -142,6 +216,15 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     }
     anyhow::ensure!(a.change_turn_s.is_finite() && (0.0..=10.0).contains(&a.change_turn_s), "--change-turn-s {}: must be from 0 (instant, unseen) to 10 s", a.change_turn_s);
     anyhow::ensure!(!(a.reset_at_change && a.change_turn_s > 0.0), "--reset-at-change and --change-turn-s measure different things (a fresh start, a turn the gyro sees): give one");
+    anyhow::ensure!(a.restart_mid_drive.is_none() || !(a.reset_at_change || a.change_turn_s > 0.0), "--restart-mid-drive makes no mid-drive change runs: --reset-at-change and --change-turn-s do not apply");
+    anyhow::ensure!(!(a.level_from_drive_mean && a.restart_mid_drive.is_some()), "--level-from-drive-mean and --restart-mid-drive both choose how the levelling starts: give one");
+    let mut cfg = cfg;
+    if a.level_from_drive_mean {
+        // The warm start's machinery, with the whole time constant as weight
+        // and no first-sample check.
+        cfg.preprocess.level.warm_start_s = cfg.preprocess.level.tau_s;
+        cfg.preprocess.level.warm_start_max_deg = 90.0;
+    }
     std::fs::create_dir_all(&a.out).with_context(|| format!("{}: cannot create", a.out.display()))?;
 
     let bar = ProgressBar::new(files.len() as u64);
@@ -174,13 +257,26 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             bar.inc(1);
             continue;
         };
+        let mut seed = None;
+        if a.level_from_drive_mean {
+            seed = mean_specific_force(&drive.samples).map(|m| LevelState { up: m.normalize().into(), g_m_s2: m.norm(), levelled_s: 0.0 });
+        }
+        if let Some(restart) = a.restart_mid_drive {
+            let Some((second, state)) = restart_at_half(&drive, &cfg) else {
+                skipped.push(format!("{}: its first half is too short to leave a level state (--restart-mid-drive)", f.display()));
+                bar.inc(1);
+                continue;
+            };
+            drive = second;
+            seed = (restart == Restart::Warm).then_some(state);
+        }
         n_drives += 1;
         let group = f.parent().and_then(|p| p.file_name()).map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed ^ fnv1a(&name));
         let mut drive_runs = Vec::new();
         for _ in 0..a.rotations {
             let rot: f64 = rng.gen_range(-90.0..=90.0);
-            drive_runs.push(run_drive(&drive, &group, base, rot, None, &cfg, &factory).map_err(anyhow::Error::msg)?);
+            drive_runs.push(run_drive(&drive, &group, base, rot, None, seed, &cfg, &factory).map_err(anyhow::Error::msg)?);
         }
         // Mid-drive change: a second rotation at least 30° away, at half the drive.
         let first: f64 = rng.gen_range(-90.0..=90.0);
@@ -191,9 +287,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             }
         };
         let half = drive.duration_s() / 2.0;
-        if half >= 15.0 {
+        if half >= 15.0 && a.restart_mid_drive.is_none() {
             let change = Change { at_s: half, second_deg: second, reset: a.reset_at_change, turn_s: a.change_turn_s };
-            change_runs.push(run_drive(&drive, &group, base, first, Some(change), &cfg, &factory).map_err(anyhow::Error::msg)?);
+            change_runs.push(run_drive(&drive, &group, base, first, Some(change), None, &cfg, &factory).map_err(anyhow::Error::msg)?);
         }
         let errs: Vec<f64> = drive_runs.iter().flat_map(|r| r.steps.iter().filter_map(|s| s.err())).collect();
         let finals: Vec<f64> = drive_runs.iter().map(|r| r.steps.last().and_then(|s| s.err()).unwrap_or(180.0)).collect();
@@ -257,6 +353,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         reset_at_change: a.reset_at_change,
         change_turn_s: a.change_turn_s,
         gyro_bias_rad_s: a.gyro_bias.clone(),
+        restart_mid_drive: a.restart_mid_drive.map(|r| (r, WarmCounts::of(&runs))),
+        level_from_drive_mean: a.level_from_drive_mean,
         per_drive: rows,
         error_curve: curve,
     };
@@ -310,7 +408,14 @@ fn print_report(r: &Report) {
     // The errors at 5–30 s are over the runs that have an estimate by then.
     let counts: Vec<String> = r.overall.at.iter().map(|a| format!("{}/{}", a.n, a.of)).collect();
     println!("runs with an estimate at 5/10/20/30 s: {}", counts.join(" "));
+    if r.level_from_drive_mean {
+        println!("levelling started settled on each drive's own mean specific force (--level-from-drive-mean, a diagnostic)");
+    }
+    if let Some((restart, w)) = &r.restart_mid_drive {
+        println!("restarted at half of each drive, levelling {restart:?} (--restart-mid-drive; times from the restart): {} runs from the saved level state, {} rejected it, {} started cold", w.used, w.rejected, w.cold);
+    }
     let c = &r.change;
+    if c.runs > 0 {
     println!(
         "mid-drive change ({} runs, ≥30°{}): back under 8° after median {} s ({:.0}% recovered, {:.0}% within 10 s), MAE after change {:.2}°",
         c.runs,
@@ -320,6 +425,7 @@ fn print_report(r: &Report) {
         c.within_10s * 100.0,
         c.after_change.mae
     );
+    }
     println!("per drive (MAE of smoothed, mean |final error|, worst |final error|):");
     for d in &r.per_drive {
         println!("  {:<42} {:>7.1} s  MAE {:6.2}°  final {:6.2}°  worst {:6.2}°  rotation spread {:5.2}°", d.drive, d.duration_s, d.mae, d.final_abs_err_mean, d.worst_final_abs_err, d.rotation_spread_deg);

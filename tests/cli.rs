@@ -381,6 +381,67 @@ fn eval_change_turn_is_seen_by_the_gyro_and_checked() {
     std::fs::remove_dir_all(&d2).ok();
 }
 
+/// `eval --restart-mid-drive cold|warm`: the runs start at half of each
+/// drive, warm from the state the first half saved; a drive whose first half
+/// leaves no state is skipped in both, the change runs are not made, and the
+/// flag does not combine with the change options.
+#[test]
+fn eval_restart_mid_drive_compares_cold_and_warm_levelling() {
+    let (d, d2) = (tmpdir("eval-cold"), tmpdir("eval-warm"));
+    let (cold, warm) = (eval_recordings(&d, &["--restart-mid-drive", "cold"]), eval_recordings(&d2, &["--restart-mid-drive", "warm"]));
+    assert!(cold.status.success() && warm.status.success(), "{}", String::from_utf8_lossy(&warm.stderr));
+    let table = String::from_utf8_lossy(&warm.stdout);
+    assert!(table.contains("restarted at half of each drive, levelling Warm") && table.contains("1 runs from the saved level state, 0 rejected it, 0 started cold"), "{table}");
+    assert!(!table.contains("mid-drive change ("), "change runs were made: {table}");
+    let read = |dir: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap() };
+    let (rc, rw) = (read(&d), read(&d2));
+    assert_eq!(rc["restart_mid_drive"][0], "cold");
+    assert_eq!(rc["restart_mid_drive"][1]["cold"].as_u64(), Some(1));
+    assert_eq!(rw["restart_mid_drive"][1]["used"].as_u64(), Some(1));
+    assert_eq!((rc["drives"].as_u64(), rw["drives"].as_u64()), (Some(1), Some(1)));
+    assert!(rw["skipped"][0].as_str().unwrap().contains("kitti_2011_09_26_drive_0029.mcap: its first half is too short to leave a level state"), "{}", rw["skipped"]);
+    assert_eq!(rw["change"]["runs"].as_u64(), Some(0));
+    assert_ne!(rc["overall"], rw["overall"], "the warm start changed nothing");
+    let out = eval_recordings(&d, &["--restart-mid-drive", "warm", "--change-turn-s", "1"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--restart-mid-drive makes no mid-drive change runs") && !err.contains("panicked"), "{err}");
+    // The diagnostic start from the drive's own mean specific force changes
+    // the estimates, and it does not combine with a restart.
+    let (d3, d4) = (tmpdir("eval-mean0"), tmpdir("eval-mean"));
+    let (plain, mean) = (eval_recordings(&d3, &[]), eval_recordings(&d4, &["--level-from-drive-mean"]));
+    assert!(plain.status.success() && mean.status.success());
+    assert!(String::from_utf8_lossy(&mean.stdout).contains("settled on each drive's own mean specific force"));
+    assert_ne!(read(&d3)["overall"], read(&d4)["overall"], "--level-from-drive-mean changed nothing");
+    let out = eval_recordings(&d, &["--restart-mid-drive", "warm", "--level-from-drive-mean"]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("give one"));
+    std::fs::remove_dir_all(&d3).ok();
+    std::fs::remove_dir_all(&d4).ok();
+    std::fs::remove_dir_all(&d).ok();
+    std::fs::remove_dir_all(&d2).ok();
+}
+
+/// `estimate --level-state FILE` starts the levelling from a saved state and
+/// says so; a missing or corrupt file is a one-line error.
+#[test]
+fn estimate_level_state_warm_starts_and_refuses_bad_files() {
+    let dir = tmpdir("level-state");
+    let drive = root().join("recordings/kitti_2011_10_03_drive_0047.mcap");
+    let state = dir.join("level.json");
+    std::fs::write(&state, r#"{"format": "mountnet-level-state", "version": 1, "up": [0.0, 0.0, 1.0], "g_m_s2": 9.81, "levelled_s": 60.0}"#).unwrap();
+    let out = mountnet(&["estimate", drive.to_str().unwrap(), "--level-state", state.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && text.contains("level:      levelling warm-started from the saved state"), "{text}");
+    let cold = mountnet(&["estimate", drive.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&cold.stdout).contains("level:      levelling started cold"));
+    let missing = dir.join("none.json");
+    let out = mountnet(&["estimate", drive.to_str().unwrap(), "--level-state", missing.to_str().unwrap()]);
+    assert_clean_error(&out, &["none.json", "no such level-state file"]);
+    std::fs::write(&state, "{").unwrap();
+    let out = mountnet(&["estimate", drive.to_str().unwrap(), "--level-state", state.to_str().unwrap()]);
+    assert_clean_error(&out, &["level.json", "not a level-state file"]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// Inputs found by the MCAP fuzzer: a 29- or 35-byte file whose string length
 /// field says 3 GiB. Run under a 1 GiB address-space limit, as on a small edge
 /// box: the reader must refuse them with a one-line error, not try to allocate.

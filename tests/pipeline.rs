@@ -128,6 +128,39 @@ fn process_pipeline_runs_the_weights_file_of_the_pipeline_file() {
 /// Golden files: `recordings/<drive>.golden.jsonl`, made by `scripts/regen-golden.sh`.
 /// Tolerance: states equal and angles within 0.002° (the files print 1/1000 of a
 /// degree, and libm's trigonometry may differ in the last bits between platforms).
+/// `[state] level_file`: the preprocess node saves its level state, the
+/// next run starts from it (byte-identical to `mountnet estimate
+/// --level-state` on the same file), and a corrupt file is named, ignored
+/// and replaced.
+#[test]
+fn the_level_state_is_kept_across_runs_of_the_pipeline() {
+    let _lock = pipeline_lock();
+    let drive = "kitti_2011_10_03_drive_0047";
+    let dir = tmpdir("state");
+    let file = dir.join("level.json");
+    let extra = format!("[state]\nlevel_file = \"{}\"\n", file.display());
+    let (first, log) = run_to_end_with(drive, 0.0, &extra);
+    assert!(log.contains("preprocess: no level state in") && log.contains("preprocess: level state saved to"), "first run:\n{log}");
+    assert!(first == estimate(drive), "a cold start differs from `mountnet estimate`\n{log}");
+    let saved: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    assert_eq!(saved["format"], "mountnet-level-state");
+    assert!(saved["levelled_s"].as_f64().unwrap() > 80.0, "saved before the end: {saved}");
+    let kept = dir.join("kept.json");
+    std::fs::copy(&file, &kept).unwrap();
+
+    let (second, log) = run_to_end_with(drive, 0.0, &extra);
+    assert!(log.contains("preprocess: level state from") && log.contains("levelling warm-started from the saved state"), "second run:\n{log}");
+    assert!(second != first, "the warm start changed nothing");
+    assert!(second == estimate_with(drive, &["--level-state", kept.to_str().unwrap()]), "the warm-started pipeline differs from `mountnet estimate --level-state`\n{log}");
+
+    std::fs::write(&file, "garbage").unwrap();
+    let (third, log) = run_to_end_with(drive, 0.0, &extra);
+    assert!(log.contains("not a level-state file") && log.contains("levelling starts cold and the file will be replaced"), "corrupt file:\n{log}");
+    assert!(third == first, "a corrupt state must leave a cold start");
+    assert!(mountnet_core::level::LevelState::load(&file).unwrap().is_some(), "the corrupt file was not replaced");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn replay_matches_golden_files() {
     let _lock = pipeline_lock();
@@ -328,6 +361,17 @@ fn config_errors_name_the_file_and_key() {
     assert!(!out.status.success() && err.contains("bad.toml") && err.contains("tape"), "{err}");
     let out = Command::new(mountnet_bin()).args(["run", "--config"]).arg(dir.join("none.toml")).output().unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("none.toml: cannot read"));
+    // A node handed a file it cannot read (a launcher of another version,
+    // say) fails for good, with the permanent status, so that it is not
+    // restarted forever; the message names the file, line and key.
+    std::fs::write(&p, "[source]\nkind = \"replay\"\nfile = \"x.mcap\"\n[state]\nlevel_fil = \"s.json\"\n").unwrap();
+    let bins = mountnet_bin().parent().unwrap().to_path_buf();
+    for node in ["acquire", "preprocess", "infer", "smooth", "bridge", "record"] {
+        let out = Command::new(bins.join(format!("mountnet-{node}"))).arg("--config").arg(&p).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(mountnet_runtime::node::EXIT_PERMANENT), "{node}: {err}");
+        assert!(err.contains("bad.toml:5") && err.contains("level_fil"), "{node}: {err}");
+    }
     std::fs::remove_dir_all(&dir).ok();
 }
 

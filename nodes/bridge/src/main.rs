@@ -33,7 +33,7 @@ fn zerr(what: &str, e: impl std::fmt::Display) -> anyhow::Error {
 
 fn run() -> Result<()> {
     let args = Args::parse();
-    let file = PipelineFile::load(&args.config)?;
+    let file = PipelineFile::load(&args.config).map_err(mountnet_runtime::node::permanent)?;
     let b = &file.bridge;
     check_vehicle(&b.vehicle).map_err(|e| anyhow!("{}: key 'bridge.vehicle': {e}", args.config.display()))?;
     let v = b.vehicle.clone();

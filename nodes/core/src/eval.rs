@@ -4,7 +4,8 @@
 
 use serde::Serialize;
 
-use crate::convention::{angle_diff_deg, rotate_samples, rotate_samples_with_turn, wrap_deg};
+use crate::convention::{angle_diff_deg, mean_specific_force, rotate_samples, rotate_samples_with_turn, rotation_about, wrap_deg};
+use crate::level::{LevelState, WarmStart};
 use crate::drive::Drive;
 use crate::message::{EstimateState, YawEstimate};
 use crate::pipeline::{EstimatorFactory, Pipeline, PipelineConfig};
@@ -71,6 +72,9 @@ pub struct Run {
     pub steps: Vec<TraceStep>,
     /// Preprocessing counters.
     pub stats: PreprocessStats,
+    /// How the levelling started.
+    #[serde(skip)]
+    pub warm_start: WarmStart,
 }
 
 /// A mid-drive change of the mounting, for [`run_drive`].
@@ -90,15 +94,26 @@ pub struct Change {
 }
 
 /// Run one drive with a constant rotation, or with a [`Change`].
+/// `level_seed`: a saved level state to warm-start the levelling from (see
+/// [`crate::level::Leveler::warm_start`]), in the drive's unrotated sensor
+/// frame; it is turned with the run's first rotation, as the state a box
+/// mounted at that rotation would have saved.
+#[allow(clippy::too_many_arguments)]
 pub fn run_drive(
     drive: &Drive,
     group: &str,
     base_deg: f64,
     rotation_deg: f64,
     change: Option<Change>,
+    level_seed: Option<LevelState>,
     cfg: &PipelineConfig,
     factory: EstimatorFactory<'_>,
 ) -> Result<Run, String> {
+    let level_seed = level_seed.and_then(|s| {
+        let axis = mean_specific_force(&drive.samples)?;
+        let up = rotation_about(&axis, rotation_deg) * nalgebra::Vector3::from(s.up);
+        Some(LevelState { up: up.normalize().into(), ..s })
+    });
     let mut samples = drive.samples.clone();
     let t0 = samples.first().map(|s| s.t_ns).unwrap_or(0);
     let t_change = change.map(|c| t0 + (c.at_s * 1e9) as u64);
@@ -110,6 +125,9 @@ pub fn run_drive(
         return Err(format!("{}: no finite sample to rotate", drive.meta.name));
     }
     let mut p = Pipeline::with_factory(cfg, factory)?;
+    if let Some(seed) = level_seed {
+        p.warm_start_level(seed);
+    }
     let est = match (change, t_change) {
         (Some(c), Some(tc)) if c.reset => {
             // Samples in file order: the reset comes at the first one from the change on.
@@ -133,6 +151,7 @@ pub fn run_drive(
         change,
         steps: to_trace(&est, t0, truth),
         stats: *p.stats(),
+        warm_start: p.warm_start_outcome(),
     })
 }
 
@@ -378,7 +397,7 @@ mod tests {
     #[test]
     fn the_error_at_a_time_counts_only_the_runs_that_reach_it() {
         // A 12 s run that ends 50° off must not count as "50° at 20 s".
-        let run = |steps: Vec<TraceStep>| Run { drive: "d".into(), group: "g".into(), rotation_deg: 0.0, change: None, steps, stats: Default::default() };
+        let run = |steps: Vec<TraceStep>| Run { drive: "d".into(), group: "g".into(), rotation_deg: 0.0, change: None, steps, stats: Default::default(), warm_start: WarmStart::Cold };
         let long = run((1..=60).map(|k| step(k as f64 * 0.5, Some(2.0))).collect());
         let short = run((1..=24).map(|k| step(k as f64 * 0.5, Some(50.0))).collect());
         let s = summarise(&[&long, &short]);

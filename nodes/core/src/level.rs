@@ -40,6 +40,17 @@ pub struct LevelConfig {
     /// two learners never take the same bias off twice (see the README,
     /// "Learning the horizontal gyro bias at rest").
     pub still_bias_memory_s: f64,
+    /// Weight of a saved [`LevelState`] at start-up, seconds of levelling it
+    /// counts for (0 = never warm-start). The filter starts from the saved up
+    /// direction as if it had already averaged this long, instead of from the
+    /// first sample, so a car that sets off accelerating or turning does not
+    /// tilt the levelled frame towards its own acceleration (see the README,
+    /// "Warm start of the levelling").
+    pub warm_start_s: f64,
+    /// A saved up direction further than this from the first sample's
+    /// specific force is not used (the unit was re-mounted or tilted while it
+    /// was off), degrees.
+    pub warm_start_max_deg: f64,
 }
 
 /// [`LevelConfig::still_bias_memory_s`]: the most the angular rate may vary
@@ -82,10 +93,13 @@ impl LevelConfig {
         if !(self.tau_s.is_finite() && self.tau_s > 0.0) {
             return Err(format!("preprocess.level.tau_s = {}: must be a number above 0", self.tau_s));
         }
-        for (key, v) in [("max_bias_rad_s", self.max_bias_rad_s), ("restart_gap_s", self.restart_gap_s), ("bias_memory_s", self.bias_memory_s), ("still_bias_memory_s", self.still_bias_memory_s)] {
+        for (key, v) in [("max_bias_rad_s", self.max_bias_rad_s), ("restart_gap_s", self.restart_gap_s), ("bias_memory_s", self.bias_memory_s), ("still_bias_memory_s", self.still_bias_memory_s), ("warm_start_s", self.warm_start_s)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("preprocess.level.{key} = {v}: must be a number, 0 or more"));
             }
+        }
+        if !(self.warm_start_max_deg.is_finite() && (0.0..=90.0).contains(&self.warm_start_max_deg)) {
+            return Err(format!("preprocess.level.warm_start_max_deg = {}: must be from 0 to 90 degrees", self.warm_start_max_deg));
         }
         Ok(())
     }
@@ -93,7 +107,127 @@ impl LevelConfig {
 
 impl Default for LevelConfig {
     fn default() -> Self {
-        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05, restart_gap_s: 5.0, bias_memory_s: 0.0, still_bias_memory_s: 5.0 }
+        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05, restart_gap_s: 5.0, bias_memory_s: 0.0, still_bias_memory_s: 5.0, warm_start_s: 3.0, warm_start_max_deg: 15.0 }
+    }
+}
+
+/// What the levelling learned that outlives a power cycle: the up direction
+/// in the sensor frame and the magnitude of g. A box bolted in a car keeps
+/// its up direction from one drive to the next (up to the slope it was
+/// parked on, which is the same when it wakes up). The gyro bias is not kept:
+/// a MEMS gyro's turn-on bias changes at every power-up.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LevelState {
+    /// Unit up direction in the sensor frame.
+    pub up: [f64; 3],
+    /// Mean specific force along up, m/s².
+    pub g_m_s2: f64,
+    /// Seconds the levelling had run when this was saved.
+    pub levelled_s: f64,
+}
+
+/// The `format` tag of a level-state file.
+pub const LEVEL_STATE_FORMAT: &str = "mountnet-level-state";
+/// The version of the level-state file this build reads and writes.
+pub const LEVEL_STATE_VERSION: u32 = 1;
+
+/// A level-state file as written: a tag, a version and the state.
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LevelStateFile {
+    format: String,
+    version: u32,
+    #[serde(flatten)]
+    state: LevelState,
+}
+
+impl LevelState {
+    /// What is wrong with this state, if anything.
+    pub fn check(&self) -> Result<(), String> {
+        let up = Vector3::from(self.up);
+        if !up.iter().all(|v| v.is_finite()) || (up.norm() - 1.0).abs() > 1e-3 {
+            return Err(format!("up = {:?}: must be a unit vector", self.up));
+        }
+        if !(self.g_m_s2.is_finite() && (5.0..=15.0).contains(&self.g_m_s2)) {
+            return Err(format!("g_m_s2 = {}: must be from 5 to 15 m/s²", self.g_m_s2));
+        }
+        if !(self.levelled_s.is_finite() && self.levelled_s >= 0.0) {
+            return Err(format!("levelled_s = {}: must be a number, 0 or more", self.levelled_s));
+        }
+        Ok(())
+    }
+
+    /// Read a level-state file: `None` if there is none yet (the first
+    /// start), an error naming the file and what is wrong with it otherwise.
+    pub fn load(path: &std::path::Path) -> Result<Option<LevelState>, String> {
+        let text = match std::fs::read_to_string(path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(format!("{}: {e}", path.display())),
+        };
+        let file: LevelStateFile = serde_json::from_str(&text).map_err(|e| format!("{}: not a level-state file: {e}", path.display()))?;
+        if file.format != LEVEL_STATE_FORMAT {
+            return Err(format!("{}: format \"{}\" is not \"{LEVEL_STATE_FORMAT}\"", path.display(), file.format));
+        }
+        if file.version != LEVEL_STATE_VERSION {
+            return Err(format!("{}: version {} (this build reads version {LEVEL_STATE_VERSION})", path.display(), file.version));
+        }
+        file.state.check().map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(Some(file.state))
+    }
+
+    /// Write the state to `path`, atomically: a temporary file next to it,
+    /// flushed to disk, then renamed over it, so that a power cut leaves the
+    /// old state or the new one, never half of one.
+    pub fn save(&self, path: &std::path::Path) -> Result<(), String> {
+        use std::io::Write;
+        let file = LevelStateFile { format: LEVEL_STATE_FORMAT.into(), version: LEVEL_STATE_VERSION, state: *self };
+        let text = serde_json::to_string_pretty(&file).map_err(|e| e.to_string())? + "\n";
+        let mut tmp = path.as_os_str().to_owned();
+        tmp.push(".tmp");
+        let tmp = std::path::PathBuf::from(tmp);
+        let write = || -> std::io::Result<()> {
+            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir)?;
+            }
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(text.as_bytes())?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, path)
+        };
+        write().map_err(|e| format!("{}: cannot save the level state: {e}", path.display()))
+    }
+}
+
+/// How the levelling started, for logs and summaries.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum WarmStart {
+    /// From the first sample (no saved state, or warm starts are off).
+    Cold,
+    /// A saved state waits for the first sample.
+    Pending(LevelState),
+    /// From the saved state.
+    Used {
+        /// Angle between the saved up direction and the first sample, degrees.
+        off_deg: f64,
+    },
+    /// The saved state was further from the first sample than
+    /// [`LevelConfig::warm_start_max_deg`]: not used.
+    Rejected {
+        /// Angle between the saved up direction and the first sample, degrees.
+        off_deg: f64,
+    },
+}
+
+impl std::fmt::Display for WarmStart {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            WarmStart::Cold => write!(f, "levelling started cold (from the first sample)"),
+            WarmStart::Pending(_) => write!(f, "levelling waits for its first sample (a saved state is ready)"),
+            WarmStart::Used { off_deg } => write!(f, "levelling warm-started from the saved state ({off_deg:.1}° from the first sample)"),
+            WarmStart::Rejected { off_deg } => write!(f, "saved level state not used: the first sample is {off_deg:.1}° from it (re-mounted or tilted while off?); levelling started cold"),
+        }
     }
 }
 
@@ -120,12 +254,19 @@ pub struct Leveler {
     elapsed: f64,
     initialised: bool,
     stillness: Stillness,
+    warm: WarmStart,
 }
+
+/// Seconds of levelling before [`Leveler::state`] has a state worth saving:
+/// the running mean of the specific force is off by about the car's change
+/// of speed over that time, divided by g (10 m/s in 30 s: 2°), against the
+/// 5–15° of a first sample taken while the car accelerates or turns.
+pub const LEVEL_STATE_MIN_S: f64 = 30.0;
 
 impl Leveler {
     /// A leveller that initialises on its first sample.
     pub fn new(cfg: LevelConfig) -> Self {
-        Leveler { cfg, up: Vector3::z(), bias: Vector3::zeros(), g_mag: 9.80665, elapsed: 0.0, initialised: false, stillness: Stillness::default() }
+        Leveler { cfg, up: Vector3::z(), bias: Vector3::zeros(), g_mag: 9.80665, elapsed: 0.0, initialised: false, stillness: Stillness::default(), warm: WarmStart::Cold }
     }
 
     /// The current up direction (unit) in the sensor frame.
@@ -141,6 +282,37 @@ impl Leveler {
     /// The levelled frame's axes (x', y', z') in sensor coordinates.
     pub fn axes(&self) -> [Vector3<f64>; 3] {
         level_axes(&self.up)
+    }
+
+    /// Start from a saved state instead of the first sample (if
+    /// [`LevelConfig::warm_start_s`] is above 0 and nothing has been levelled
+    /// yet). The first sample decides: within
+    /// [`LevelConfig::warm_start_max_deg`] of the saved up direction, the
+    /// filter starts there, as if it had averaged `warm_start_s` seconds.
+    pub fn warm_start(&mut self, state: LevelState) {
+        if self.cfg.warm_start_s > 0.0 && !self.initialised && state.check().is_ok() {
+            self.warm = WarmStart::Pending(state);
+        }
+    }
+
+    /// How the levelling started.
+    pub fn warm_start_outcome(&self) -> WarmStart {
+        self.warm
+    }
+
+    /// Seconds of levelling since the start (or the last restart), counting
+    /// a warm start's [`LevelConfig::warm_start_s`].
+    pub fn levelled_s(&self) -> f64 {
+        self.elapsed
+    }
+
+    /// The state worth saving for the next start: the filter's up direction
+    /// and g, once it has levelled for [`LEVEL_STATE_MIN_S`] (a warm start's
+    /// weight counts). The up direction is the current one, grade included:
+    /// a node that restarts after a crash is where it was a moment ago, and a
+    /// car that wakes up is on the spot where it was parked.
+    pub fn state(&self) -> Option<LevelState> {
+        (self.initialised && self.elapsed >= LEVEL_STATE_MIN_S).then(|| LevelState { up: self.up.into(), g_m_s2: self.g_mag, levelled_s: self.elapsed })
     }
 
     /// Restart the fast start-up gain, keeping the current up vector as the
@@ -162,6 +334,18 @@ impl Leveler {
                 self.up = a / an;
                 self.g_mag = an;
                 self.initialised = true;
+                if let WarmStart::Pending(saved) = self.warm {
+                    let saved_up = Vector3::from(saved.up);
+                    let off_deg = saved_up.angle(&self.up).to_degrees();
+                    self.warm = if off_deg <= self.cfg.warm_start_max_deg {
+                        self.up = saved_up;
+                        self.g_mag = saved.g_m_s2;
+                        self.elapsed = self.cfg.warm_start_s;
+                        WarmStart::Used { off_deg }
+                    } else {
+                        WarmStart::Rejected { off_deg }
+                    };
+                }
                 self.stillness = Stillness { mean_w: w, mean_a: a, ..Stillness::default() };
             }
         } else if dt > 0.0 && an > 1e-6 {
@@ -344,6 +528,100 @@ mod tests {
         assert!(tilt < 0.5, "levelled frame {tilt:.2}° off");
     }
 
+    /// Levelling error, degrees, of a unit whose true up is `up`, `secs`
+    /// after the start of a drive that sets off with a steady 2 m/s²
+    /// forward acceleration, cold or from `seed`.
+    fn tilt_after_accelerating(up: Vector3<f64>, seed: Option<LevelState>, secs: f64) -> (f64, WarmStart) {
+        let fwd = Vector3::x().cross(&up).cross(&up) * -1.0;
+        let mut lv = Leveler::new(LevelConfig::default());
+        if let Some(s) = seed {
+            lv.warm_start(s);
+        }
+        let a = up * 9.8 + fwd.normalize() * 2.0;
+        for _ in 0..(secs * 20.0) as usize {
+            lv.update(a.into(), [0.0; 3], 0.05);
+        }
+        (lv.up().angle(&up).to_degrees(), lv.warm_start_outcome())
+    }
+
+    #[test]
+    fn a_warm_start_keeps_a_setting_off_car_from_tilting_the_frame() {
+        let up = Vector3::new(0.1, -0.05, 1.0).normalize();
+        let seed = LevelState { up: up.into(), g_m_s2: 9.8, levelled_s: 120.0 };
+        let (cold1, how_cold) = tilt_after_accelerating(up, None, 1.0);
+        let (warm1, how_warm) = tilt_after_accelerating(up, Some(seed), 1.0);
+        let (cold5, _) = tilt_after_accelerating(up, None, 5.0);
+        let (warm5, _) = tilt_after_accelerating(up, Some(seed), 5.0);
+        eprintln!("tilt after 1 s: cold {cold1:.2}°, warm {warm1:.2}°; after 5 s: cold {cold5:.2}°, warm {warm5:.2}°");
+        assert_eq!(how_cold, WarmStart::Cold);
+        assert!(matches!(how_warm, WarmStart::Used { off_deg } if (off_deg - (2.0f64 / 9.8).atan().to_degrees()).abs() < 0.1), "{how_warm:?}");
+        // Cold, the running mean takes the acceleration for a tilt of
+        // atan(2 / 9.8) = 11.5° at once; the saved state holds it back, by
+        // its weight of `warm_start_s` seconds against the seconds since.
+        assert!(cold1 > 10.0, "cold start tilted only {cold1:.2}°");
+        assert!(warm1 < 0.5 * cold1 && warm5 < 0.7 * cold5, "warm start: {warm1:.2}° / {warm5:.2}°");
+    }
+
+    #[test]
+    fn a_saved_state_far_from_the_first_sample_is_not_used() {
+        // The box was tilted 30° in its holder while it was off.
+        let up = Vector3::new(0.0, 0.0, 1.0);
+        let seed = LevelState { up: Vector3::new(0.0, 0.5, 0.866).normalize().into(), g_m_s2: 9.8, levelled_s: 60.0 };
+        let (cold, _) = tilt_after_accelerating(up, None, 3.0);
+        let (warm, how) = tilt_after_accelerating(up, Some(seed), 3.0);
+        // 30° of tilt, plus what the first sample's acceleration adds.
+        assert!(matches!(how, WarmStart::Rejected { off_deg } if off_deg > 25.0), "{how:?}");
+        assert_eq!(cold, warm, "a rejected state must leave a cold start");
+        assert!(how.to_string().contains("not used"), "{how}");
+        // warm_start_s = 0: the state is never used.
+        let mut lv = Leveler::new(LevelConfig { warm_start_s: 0.0, ..LevelConfig::default() });
+        lv.warm_start(LevelState { up: up.into(), g_m_s2: 9.8, levelled_s: 60.0 });
+        lv.update([0.0, 0.0, 9.8], [0.0; 3], 0.0);
+        assert_eq!(lv.warm_start_outcome(), WarmStart::Cold);
+    }
+
+    #[test]
+    fn the_state_appears_after_30_s_and_round_trips_through_a_file() {
+        let mut lv = Leveler::new(LevelConfig::default());
+        let mut steps = 0;
+        while lv.state().is_none() {
+            lv.update([0.3, 0.0, 9.8], [0.0; 3], if steps == 0 { 0.0 } else { 0.05 });
+            steps += 1;
+            assert!(steps < 2000, "no state after 100 s");
+        }
+        let t = (steps - 1) as f64 * 0.05;
+        assert!((t - LEVEL_STATE_MIN_S).abs() < 0.1, "a state after {t} s");
+        let st = lv.state().unwrap();
+        assert!((Vector3::from(st.up) - Vector3::new(0.3, 0.0, 9.8).normalize()).norm() < 1e-6);
+        let dir = std::env::temp_dir().join(format!("mountnet-level-{}", std::process::id()));
+        let path = dir.join("sub").join("level.json");
+        assert_eq!(LevelState::load(&path), Ok(None), "a missing file is the first start");
+        st.save(&path).unwrap();
+        let back = LevelState::load(&path).unwrap().unwrap();
+        assert!((Vector3::from(back.up) - Vector3::from(st.up)).norm() < 1e-12 && (back.g_m_s2 - st.g_m_s2).abs() < 1e-12 && back.levelled_s == st.levelled_s, "{back:?} against {st:?}");
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains("\"format\": \"mountnet-level-state\"") && text.contains("\"version\": 1"), "{text}");
+        assert!(!dir.join("sub").join("level.json.tmp").exists(), "the temporary file was left behind");
+        // Bad files: each error names the file and the problem.
+        let bad = |content: &str| {
+            std::fs::write(&path, content).unwrap();
+            LevelState::load(&path).unwrap_err()
+        };
+        let e = bad("garbage");
+        assert!(e.starts_with(&path.display().to_string()) && e.contains("not a level-state file"), "{e}");
+        let e = bad(&text.replace("\"version\": 1", "\"version\": 2"));
+        assert!(e.contains("version 2 (this build reads version 1)"), "{e}");
+        let e = bad(&text.replace("mountnet-level-state", "something-else"));
+        assert!(e.contains("format \"something-else\""), "{e}");
+        let e = bad(r#"{"format": "mountnet-level-state", "version": 1, "up": [0.0, 0.0, 2.0], "g_m_s2": 9.8, "levelled_s": 40.0}"#);
+        assert!(e.contains("up = [0.0, 0.0, 2.0]: must be a unit vector"), "{e}");
+        let e = bad(r#"{"format": "mountnet-level-state", "version": 1, "up": [0.0, 0.0, 1.0], "g_m_s2": 1.0, "levelled_s": 40.0}"#);
+        assert!(e.contains("g_m_s2 = 1: must be from 5 to 15"), "{e}");
+        let e = LevelState::load(&dir).unwrap_err();
+        assert!(e.starts_with(&dir.display().to_string()), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
     #[test]
     fn a_partial_level_table_keeps_the_other_defaults() {
         let cfg: crate::pipeline::PipelineConfig = serde_json::from_str(r#"{"preprocess": {"level": {"bias_memory_s": 10.0}}}"#).unwrap();
@@ -356,6 +634,8 @@ mod tests {
         assert_eq!(LevelConfig { bias_memory_s: -1.0, ..LevelConfig::default() }.check(), Err("preprocess.level.bias_memory_s = -1: must be a number, 0 or more".into()));
         assert!(LevelConfig { still_bias_memory_s: f64::NAN, ..LevelConfig::default() }.check().unwrap_err().starts_with("preprocess.level.still_bias_memory_s = NaN"));
         assert!(LevelConfig { tau_s: 0.0, ..LevelConfig::default() }.check().unwrap_err().starts_with("preprocess.level.tau_s = 0"));
+        assert!(LevelConfig { warm_start_s: -1.0, ..LevelConfig::default() }.check().unwrap_err().starts_with("preprocess.level.warm_start_s = -1"));
+        assert_eq!(LevelConfig { warm_start_max_deg: 100.0, ..LevelConfig::default() }.check(), Err("preprocess.level.warm_start_max_deg = 100: must be from 0 to 90 degrees".into()));
     }
 
     #[test]

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::estimator::{Classical, ClassicalConfig, Estimator};
 use crate::message::{ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_ACCUMULATED, RAW_FLAG_MOVING, RAW_FLAG_REMOUNT, RAW_FLAG_VALID, RAW_FLAG_WINDOW};
+use crate::level::{LevelState, WarmStart, LEVEL_STATE_MIN_S};
 use crate::preprocess::{PreprocessConfig, PreprocessStats, Preprocessor};
 use crate::smoother::{Smoother, SmootherConfig, SmootherMode, CLASSICAL_N, DEFAULT_MODEL_MEMORY_S, FUSION_MEMORY_S, MAX_N};
 use crate::window::{MotionConfig, Step, Window, Windower, YawRateBias};
@@ -26,6 +27,14 @@ pub trait Stage {
     fn summary(&self) -> Option<String> {
         None
     }
+    /// Save what the stage learned that should outlive the process; the node
+    /// calls it about once a second, and with `stopping` when it stops. A
+    /// line for the log when there is something to say (not every save).
+    /// Nothing for most stages.
+    fn persist(&mut self, stopping: bool) -> Option<String> {
+        let _ = stopping;
+        None
+    }
 }
 
 impl Stage for Preprocessor {
@@ -33,6 +42,96 @@ impl Stage for Preprocessor {
     type Out = LevelSample;
     fn push(&mut self, input: &ImuSample, out: &mut Vec<LevelSample>) {
         Preprocessor::push(self, input, out)
+    }
+}
+
+/// Seconds of levelling between two saves of the level state.
+pub const LEVEL_STATE_SAVE_EVERY_S: f64 = 30.0;
+
+/// Whether a level state is due for saving, `last_saved_s` being the
+/// `levelled_s` of the last save: the first one as soon as there is a state,
+/// then every [`LEVEL_STATE_SAVE_EVERY_S`] of levelling.
+pub fn level_save_due(last_saved_s: Option<f64>, state: &LevelState) -> bool {
+    last_saved_s.is_none_or(|t| state.levelled_s >= t + LEVEL_STATE_SAVE_EVERY_S)
+}
+
+/// The preprocessing stage with its level state kept in a file: read at
+/// start (a warm start of the levelling), written every
+/// [`LEVEL_STATE_SAVE_EVERY_S`] of levelling once the filter has settled, and
+/// when the node stops. The cadence counts data time, not wall time, so a
+/// replay saves at the same samples every run.
+pub struct KeptPreprocessor {
+    pre: Preprocessor,
+    file: std::path::PathBuf,
+    saved_at_s: Option<f64>,
+    outcome_told: bool,
+    failure_told: bool,
+}
+
+impl KeptPreprocessor {
+    /// Build the stage and warm-start it from `file` if it holds a state.
+    /// The line for the log says what was found. A missing file is the
+    /// first start; a bad one is reported and replaced at the next save.
+    pub fn open(cfg: PreprocessConfig, file: std::path::PathBuf) -> (Self, String) {
+        let mut pre = Preprocessor::new(cfg);
+        let line = match LevelState::load(&file) {
+            Ok(Some(s)) if cfg.level.warm_start_s > 0.0 => {
+                pre.warm_start(s);
+                let tilt = nalgebra::Vector3::from(s.up).angle(&nalgebra::Vector3::z()).to_degrees();
+                format!("level state from {} (saved after {:.0} s of levelling, up {tilt:.1}° from the sensor's z axis); the first sample decides whether it is used", file.display(), s.levelled_s)
+            }
+            Ok(Some(_)) => format!("level state in {} ignored: preprocess.level.warm_start_s = 0", file.display()),
+            Ok(None) => format!("no level state in {} yet: levelling starts cold", file.display()),
+            Err(e) => format!("{e}; levelling starts cold and the file will be replaced"),
+        };
+        (KeptPreprocessor { pre, file, saved_at_s: None, outcome_told: false, failure_told: false }, line)
+    }
+
+    /// The stage inside.
+    pub fn preprocessor(&self) -> &Preprocessor {
+        &self.pre
+    }
+}
+
+impl Stage for KeptPreprocessor {
+    type In = ImuSample;
+    type Out = LevelSample;
+    fn push(&mut self, input: &ImuSample, out: &mut Vec<LevelSample>) {
+        self.pre.push(input, out)
+    }
+
+    fn persist(&mut self, stopping: bool) -> Option<String> {
+        let mut lines = Vec::new();
+        let outcome = self.pre.leveler().warm_start_outcome();
+        if !self.outcome_told && !matches!(outcome, WarmStart::Pending(_)) && self.pre.stats().outputs > 0 {
+            self.outcome_told = true;
+            if outcome != WarmStart::Cold {
+                lines.push(outcome.to_string());
+            }
+        }
+        match self.pre.leveler().state() {
+            Some(state) if stopping || level_save_due(self.saved_at_s, &state) => match state.save(&self.file) {
+                Ok(()) => {
+                    if self.saved_at_s.is_none() || stopping {
+                        let when = if stopping { " at the stop" } else { "" };
+                        lines.push(format!("level state saved to {}{when} (after {:.0} s of levelling)", self.file.display(), state.levelled_s));
+                    }
+                    self.saved_at_s = Some(state.levelled_s);
+                    self.failure_told = false;
+                }
+                Err(e) if !self.failure_told || stopping => {
+                    self.failure_told = true;
+                    lines.push(e);
+                }
+                Err(_) => {}
+            },
+            None if stopping => {
+                let s = self.pre.leveler().levelled_s();
+                lines.push(format!("level state not saved: the levelling ran {s:.0} s, less than {LEVEL_STATE_MIN_S} s (a shorter average is no better than a cold start)"));
+            }
+            _ => {}
+        }
+        (!lines.is_empty()).then(|| lines.join("; "))
     }
 }
 
@@ -339,6 +438,22 @@ impl Pipeline {
         self.infer.estimator_name()
     }
 
+    /// Start the levelling from a saved state ([`Preprocessor::warm_start`]).
+    pub fn warm_start_level(&mut self, state: LevelState) {
+        self.pre.warm_start(state);
+    }
+
+    /// How the levelling started.
+    pub fn warm_start_outcome(&self) -> WarmStart {
+        self.pre.leveler().warm_start_outcome()
+    }
+
+    /// The level state worth saving for the next start, if the levelling
+    /// has settled ([`crate::level::Leveler::state`]).
+    pub fn level_state(&self) -> Option<LevelState> {
+        self.pre.leveler().state()
+    }
+
     /// Push one raw sample; estimates due are appended to `out`.
     pub fn push(&mut self, s: &ImuSample, out: &mut Vec<YawEstimate>) {
         self.level_buf.clear();
@@ -372,6 +487,61 @@ impl Pipeline {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_kept_preprocessor_saves_its_level_state_and_starts_from_it() {
+        let dir = std::env::temp_dir().join(format!("mountnet-kept-{}", std::process::id()));
+        let file = dir.join("level.json");
+        let sample = |k: u64| ImuSample { t_ns: k * 10_000_000, seq: k, acc: [0.5, -0.2, 9.8], gyro: [0.0; 3], flags: 0 };
+        // Feed `secs` of 100 Hz samples from sample `from`, persisting once a second.
+        let feed = |kept: &mut KeptPreprocessor, from: u64, secs: u64| -> Vec<String> {
+            let mut out = Vec::new();
+            let mut lines = Vec::new();
+            for k in from..from + secs * 100 {
+                kept.push(&sample(k), &mut out);
+                if k % 100 == 99 {
+                    lines.extend(kept.persist(false));
+                }
+            }
+            lines
+        };
+        let saved_s = || LevelState::load(&file).unwrap().map(|s| s.levelled_s);
+        let cfg = PreprocessConfig::default();
+        let (mut kept, line) = KeptPreprocessor::open(cfg, file.clone());
+        assert!(line.starts_with("no level state in") && line.ends_with("levelling starts cold"), "{line}");
+        let lines = feed(&mut kept, 0, 25);
+        assert!(lines.is_empty() && saved_s().is_none(), "{lines:?}: saved before the levelling settled");
+        let lines = feed(&mut kept, 2500, 45);
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        assert!(lines[0].starts_with("level state saved to"), "{lines:?}");
+        // Saved at 30 s and again at 60 s of levelling.
+        let at = saved_s().unwrap();
+        assert!((60.0..62.5).contains(&at), "last saved at {at} s");
+        let line = kept.persist(true).unwrap();
+        assert!(line.contains("saved") && (saved_s().unwrap() - 70.0).abs() < 0.1, "{line}");
+
+        // The next start takes it up.
+        let (mut kept, line) = KeptPreprocessor::open(cfg, file.clone());
+        assert!(line.starts_with("level state from") && line.contains("saved after 70 s"), "{line}");
+        let lines = feed(&mut kept, 0, 1);
+        assert!(lines.len() == 1 && lines[0].starts_with("levelling warm-started from the saved state"), "{lines:?}");
+        assert!(matches!(kept.preprocessor().leveler().warm_start_outcome(), WarmStart::Used { .. }));
+
+        // A corrupt file: said, a cold start, and replaced at the first save.
+        std::fs::write(&file, "{ not json").unwrap();
+        let (mut kept, line) = KeptPreprocessor::open(cfg, file.clone());
+        assert!(line.contains("not a level-state file") && line.ends_with("levelling starts cold and the file will be replaced"), "{line}");
+        let lines = feed(&mut kept, 0, 31);
+        assert_eq!(kept.preprocessor().leveler().warm_start_outcome(), WarmStart::Cold);
+        assert!(lines.iter().any(|l| l.starts_with("level state saved")) && saved_s().is_some(), "{lines:?}");
+
+        // A stop before the levelling settled says why nothing was saved.
+        let (mut kept, _) = KeptPreprocessor::open(cfg, dir.join("other.json"));
+        feed(&mut kept, 0, 5);
+        let line = kept.persist(true).unwrap();
+        assert!(line.starts_with("level state not saved: the levelling ran 5 s"), "{line}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 
     #[test]
     fn smoother_auto_resolves_mode_and_n_per_estimator() {

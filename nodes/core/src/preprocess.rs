@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::filter::LowPass;
-use crate::level::{LevelConfig, Leveler};
+use crate::level::{LevelConfig, LevelState, Leveler};
 use crate::message::{ImuSample, LevelSample};
 
 /// Output rate of the preprocessor, Hz (the paper's 20 Hz).
@@ -116,6 +116,11 @@ impl Preprocessor {
     /// The leveller (for its up vector and bias).
     pub fn leveler(&self) -> &Leveler {
         &self.leveler
+    }
+
+    /// Start the levelling from a saved state ([`Leveler::warm_start`]).
+    pub fn warm_start(&mut self, state: LevelState) {
+        self.leveler.warm_start(state);
     }
 
     fn start_segment(&mut self, t_ns: u64, x: [f64; 6]) {

@@ -682,7 +682,7 @@ fn a_reset_at_the_change_forgets_the_old_mounting_at_once() {
     let Some(drive) = city_drive_0027() else { return };
     let run_with = |cfg: &PipelineConfig, reset: bool| {
         let change = Change { at_s: 230.0, second_deg: 70.0, reset, turn_s: 0.0 };
-        run_drive(&drive, "kitti", 0.0, 0.0, Some(change), cfg, &mountnet_core::pipeline::make_estimator).unwrap_or_else(|e| panic!("{e}"))
+        run_drive(&drive, "kitti", 0.0, 0.0, Some(change), None, cfg, &mountnet_core::pipeline::make_estimator).unwrap_or_else(|e| panic!("{e}"))
     };
     let run = |reset: bool| run_with(&PipelineConfig::default(), reset);
     let (detected, reset) = (run(false), run(true));
@@ -723,7 +723,7 @@ fn a_box_turn_the_gyro_sees_is_followed_at_once() {
     use mountnet_core::eval::{run_drive, time_to_stay_under, Change, Run};
     let Some(drive) = city_drive_0027() else { return };
     let change = Change { at_s: 230.0, second_deg: 70.0, reset: false, turn_s: 1.0 };
-    let run = |cfg: &PipelineConfig| run_drive(&drive, "kitti", 0.0, 0.0, Some(change), cfg, &mountnet_core::pipeline::make_estimator).unwrap_or_else(|e| panic!("{e}"));
+    let run = |cfg: &PipelineConfig| run_drive(&drive, "kitti", 0.0, 0.0, Some(change), None, cfg, &mountnet_core::pipeline::make_estimator).unwrap_or_else(|e| panic!("{e}"));
     let back = |r: &Run| {
         let after: Vec<_> = r.steps.iter().filter(|s| s.t_s >= 230.0).copied().collect();
         time_to_stay_under(&after, 8.0).map(|t| t - 230.0)

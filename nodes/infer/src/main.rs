@@ -18,7 +18,7 @@ struct Args {
 
 fn main() {
     mountnet_runtime::node::node_main("infer", || {
-        let cfg = PipelineFile::load(&Args::parse().config)?;
+        let cfg = PipelineFile::load(&Args::parse().config).map_err(mountnet_runtime::node::permanent)?;
         // The `[model]` weights file, or the weights built in for `params.model`.
         let model = load_model_checked(&cfg.params, cfg.model.weights.as_deref()).map_err(|e| anyhow!(e))?;
         let est = make_estimator_from(&cfg.params, model.as_ref()).map_err(|e| anyhow!(e))?;

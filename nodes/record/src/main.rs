@@ -156,7 +156,7 @@ impl Subs {
 
 fn run(args: Args) -> Result<()> {
     let text = std::fs::read_to_string(&args.config).map_err(|e| anyhow!("{}: cannot read: {e}", args.config.display()))?;
-    let cfg = PipelineFile::load(&args.config)?;
+    let cfg = PipelineFile::load(&args.config).map_err(mountnet_runtime::node::permanent)?;
     let rc = &cfg.record;
     let edges: Vec<Edge> = Edge::ALL.iter().copied().filter(|e| e.enabled(rc)).collect();
     let Some(path) = rc.file.clone().filter(|_| !edges.is_empty()) else {

@@ -156,6 +156,22 @@ pub struct PipelineFile {
     /// Which weights the `mountnet` estimator runs.
     #[serde(default)]
     pub model: ModelFileConfig,
+    /// What the nodes keep across restarts.
+    #[serde(default)]
+    pub state: StateConfig,
+}
+
+/// The `[state]` table: files where nodes keep what they learned across a
+/// restart or a power cycle.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StateConfig {
+    /// The preprocess node's level state (up direction and g; JSON, written
+    /// atomically), relative to the project root; none = always start cold.
+    /// Read at start (warm start, `params.preprocess.level.warm_start_s`),
+    /// written every 30 s once the levelling has settled, and when the node
+    /// stops.
+    pub level_file: Option<PathBuf>,
 }
 
 /// The `[model]` table: a weights file for the `mountnet` estimator instead
@@ -202,6 +218,11 @@ impl PipelineFile {
         if let Some(out) = &mut f.record.file {
             if out.is_relative() {
                 *out = base.join(&*out);
+            }
+        }
+        if let Some(l) = &mut f.state.level_file {
+            if l.is_relative() {
+                *l = base.join(&*l);
             }
         }
         if let Some(w) = &mut f.model.weights {

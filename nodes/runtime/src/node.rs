@@ -88,7 +88,13 @@ where
             health_pub.send(&health)?;
             health.seq += 1;
             last_report = Instant::now();
+            if let Some(line) = stage.persist(false) {
+                eprintln!("{name}: {line}");
+            }
         }
+    }
+    if let Some(line) = stage.persist(true) {
+        eprintln!("{name}: {line}");
     }
     eprintln!("{name}: stopping ({} in, {} out, {} missing by sequence, {} in {} time hole(s), {} upstream restart(s))", health.received, health.published, gaps.missing, holes.missing, holes.holes, gaps.restarts);
     if let Some(s) = stage.summary() {

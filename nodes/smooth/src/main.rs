@@ -16,7 +16,7 @@ struct Args {
 
 fn main() {
     mountnet_runtime::node::node_main("smooth", || {
-        let cfg = PipelineFile::load(&Args::parse().config)?;
+        let cfg = PipelineFile::load(&Args::parse().config).map_err(mountnet_runtime::node::permanent)?;
         mountnet_runtime::node::run_stage("smooth", YAW_RAW, YAW_ESTIMATE, Smoother::new(cfg.params.smoother_config()))
     })
 }
