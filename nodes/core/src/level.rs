@@ -45,7 +45,7 @@ pub struct LevelConfig {
     /// direction as if it had already averaged this long, instead of from the
     /// first sample, so a car that sets off accelerating or turning does not
     /// tilt the levelled frame towards its own acceleration (see the README,
-    /// "Warm start of the levelling").
+    /// "The level state kept across restarts").
     pub warm_start_s: f64,
     /// A saved up direction further than this from the first sample's
     /// specific force is not used (the unit was re-mounted or tilted while it
@@ -194,7 +194,12 @@ impl LevelState {
             let mut f = std::fs::File::create(&tmp)?;
             f.write_all(text.as_bytes())?;
             f.sync_all()?;
-            std::fs::rename(&tmp, path)
+            std::fs::rename(&tmp, path)?;
+            // The rename itself is durable once the folder is flushed.
+            match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                Some(dir) => std::fs::File::open(dir)?.sync_all(),
+                None => Ok(()),
+            }
         };
         write().map_err(|e| format!("{}: cannot save the level state: {e}", path.display()))
     }
