@@ -412,7 +412,7 @@ fn print_report(r: &Report) {
         println!("levelling started settled on each drive's own mean specific force (--level-from-drive-mean, a diagnostic)");
     }
     if let Some((restart, w)) = &r.restart_mid_drive {
-        println!("restarted at half of each drive, levelling {restart:?} (--restart-mid-drive; times from the restart): {} runs from the saved level state, {} rejected it, {} started cold", w.used, w.rejected, w.cold);
+        println!("restarted at half of each drive, levelling {restart:?} (--restart-mid-drive; times from the restart): the levelling of {} of {} runs started from the saved level state ({} rejected it, {} started cold)", w.used, w.used + w.rejected + w.cold, w.rejected, w.cold);
     }
     let c = &r.change;
     if c.runs > 0 {

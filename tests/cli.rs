@@ -391,7 +391,7 @@ fn eval_restart_mid_drive_compares_cold_and_warm_levelling() {
     let (cold, warm) = (eval_recordings(&d, &["--restart-mid-drive", "cold"]), eval_recordings(&d2, &["--restart-mid-drive", "warm"]));
     assert!(cold.status.success() && warm.status.success(), "{}", String::from_utf8_lossy(&warm.stderr));
     let table = String::from_utf8_lossy(&warm.stdout);
-    assert!(table.contains("restarted at half of each drive, levelling Warm") && table.contains("1 runs from the saved level state, 0 rejected it, 0 started cold"), "{table}");
+    assert!(table.contains("restarted at half of each drive, levelling Warm") && table.contains("the levelling of 1 of 1 runs started from the saved level state (0 rejected it, 0 started cold)"), "{table}");
     assert!(!table.contains("mid-drive change ("), "change runs were made: {table}");
     let read = |dir: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap() };
     let (rc, rw) = (read(&d), read(&d2));
