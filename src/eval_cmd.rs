@@ -79,9 +79,10 @@ pub struct EvalArgs {
     #[arg(long, value_name = "cold|warm")]
     pub restart_mid_drive: Option<Restart>,
     /// A diagnostic: start every run's levelling settled (its time constant
-    /// `tau_s` of weight) on the drive's own mean specific force, a perfect
-    /// start-up tilt that no real box knows. Measures what the start-up tilt
-    /// costs the estimators.
+    /// `tau_s` of weight) on the drive's own mean specific force, the
+    /// convention's up direction for the whole drive, which no real box
+    /// knows at its first sample. Measures how the estimators depend on the
+    /// start-up tilt.
     #[arg(long)]
     pub level_from_drive_mean: bool,
     #[command(flatten)]
@@ -127,8 +128,8 @@ struct Report {
     /// `--restart-mid-drive`, and how many runs' levelling started from
     /// the saved state, rejected it, or started cold.
     restart_mid_drive: Option<(Restart, WarmCounts)>,
-    /// `--level-from-drive-mean` (a diagnostic).
-    level_from_drive_mean: bool,
+    /// `--level-from-drive-mean` (a diagnostic), and how the runs' levelling started.
+    level_from_drive_mean: Option<WarmCounts>,
     per_drive: Vec<DriveRow>,
     error_curve: Vec<mountnet_core::eval::AtTime>,
 }
@@ -354,7 +355,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         change_turn_s: a.change_turn_s,
         gyro_bias_rad_s: a.gyro_bias.clone(),
         restart_mid_drive: a.restart_mid_drive.map(|r| (r, WarmCounts::of(&runs))),
-        level_from_drive_mean: a.level_from_drive_mean,
+        level_from_drive_mean: a.level_from_drive_mean.then(|| WarmCounts::of(&runs)),
         per_drive: rows,
         error_curve: curve,
     };
@@ -408,8 +409,8 @@ fn print_report(r: &Report) {
     // The errors at 5–30 s are over the runs that have an estimate by then.
     let counts: Vec<String> = r.overall.at.iter().map(|a| format!("{}/{}", a.n, a.of)).collect();
     println!("runs with an estimate at 5/10/20/30 s: {}", counts.join(" "));
-    if r.level_from_drive_mean {
-        println!("levelling started settled on each drive's own mean specific force (--level-from-drive-mean, a diagnostic)");
+    if let Some(w) = &r.level_from_drive_mean {
+        println!("levelling started settled on each drive's own mean specific force (--level-from-drive-mean, a diagnostic): {} of {} runs", w.used, w.used + w.rejected + w.cold);
     }
     if let Some((restart, w)) = &r.restart_mid_drive {
         println!("restarted at half of each drive, levelling {restart:?} (--restart-mid-drive; times from the restart): the levelling of {} of {} runs started from the saved level state ({} rejected it, {} started cold)", w.used, w.used + w.rejected + w.cold, w.rejected, w.cold);

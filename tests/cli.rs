@@ -410,7 +410,7 @@ fn eval_restart_mid_drive_compares_cold_and_warm_levelling() {
     let (d3, d4) = (tmpdir("eval-mean0"), tmpdir("eval-mean"));
     let (plain, mean) = (eval_recordings(&d3, &[]), eval_recordings(&d4, &["--level-from-drive-mean"]));
     assert!(plain.status.success() && mean.status.success());
-    assert!(String::from_utf8_lossy(&mean.stdout).contains("settled on each drive's own mean specific force"));
+    assert!(String::from_utf8_lossy(&mean.stdout).contains("settled on each drive's own mean specific force (--level-from-drive-mean, a diagnostic): 2 of 2 runs"), "{}", String::from_utf8_lossy(&mean.stdout));
     assert_ne!(read(&d3)["overall"], read(&d4)["overall"], "--level-from-drive-mean changed nothing");
     let out = eval_recordings(&d, &["--restart-mid-drive", "warm", "--level-from-drive-mean"]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("give one"));
