@@ -1,0 +1,34 @@
+//! `config/pipeline.toml`'s `[state]` table: relative paths resolve against
+//! the project root like the others, and a misspelt key names itself.
+
+use mountnet_runtime::config::PipelineFile;
+
+/// A project folder with `config/pipeline.toml` holding `text`.
+fn project(name: &str, text: &str) -> std::path::PathBuf {
+    let root = std::env::temp_dir().join(format!("mountnet-config-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(root.join("config")).unwrap();
+    std::fs::write(root.join("config/pipeline.toml"), text).unwrap();
+    root
+}
+
+const SOURCE: &str = "[source]\nkind = \"replay\"\nfile = \"recordings/x.mcap\"\n";
+
+#[test]
+fn the_level_file_resolves_against_the_project_root() {
+    let root = project("state", &format!("{SOURCE}[state]\nlevel_file = \"state/level.json\"\n"));
+    let f = PipelineFile::load(&root.join("config/pipeline.toml")).unwrap();
+    let want = root.canonicalize().unwrap().join("state/level.json");
+    assert_eq!(f.state.level_file.as_deref(), Some(want.as_path()));
+    // Absent: no file, always a cold start.
+    std::fs::write(root.join("config/pipeline.toml"), SOURCE).unwrap();
+    assert_eq!(PipelineFile::load(&root.join("config/pipeline.toml")).unwrap().state.level_file, None);
+    std::fs::remove_dir_all(&root).ok();
+}
+
+#[test]
+fn a_misspelt_state_key_names_the_line_and_key() {
+    let root = project("state-bad", &format!("{SOURCE}[state]\nlevel_fil = \"s.json\"\n"));
+    let e = format!("{:#}", PipelineFile::load(&root.join("config/pipeline.toml")).unwrap_err());
+    assert!(e.contains("pipeline.toml:5") && e.contains("level_fil") && e.contains("level_file"), "{e}");
+    std::fs::remove_dir_all(&root).ok();
+}
