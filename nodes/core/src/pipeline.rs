@@ -103,11 +103,10 @@ impl Stage for KeptPreprocessor {
     fn persist(&mut self, stopping: bool) -> Option<String> {
         let mut lines = Vec::new();
         let outcome = self.pre.leveler().warm_start_outcome();
-        if !self.outcome_told && !matches!(outcome, WarmStart::Pending(_)) && self.pre.stats().outputs > 0 {
+        // Used or rejected at the first sample; a cold start goes without saying.
+        if !self.outcome_told && matches!(outcome, WarmStart::Used { .. } | WarmStart::Rejected { .. }) {
             self.outcome_told = true;
-            if outcome != WarmStart::Cold {
-                lines.push(outcome.to_string());
-            }
+            lines.push(outcome.to_string());
         }
         match self.pre.leveler().state() {
             Some(state) if stopping || level_save_due(self.saved_at_s, &state) => match state.save(&self.file) {
@@ -446,12 +445,6 @@ impl Pipeline {
     /// How the levelling started.
     pub fn warm_start_outcome(&self) -> WarmStart {
         self.pre.leveler().warm_start_outcome()
-    }
-
-    /// The level state worth saving for the next start, if the levelling
-    /// has settled ([`crate::level::Leveler::state`]).
-    pub fn level_state(&self) -> Option<LevelState> {
-        self.pre.leveler().state()
     }
 
     /// Push one raw sample; estimates due are appended to `out`.

@@ -205,33 +205,20 @@ impl PipelineFile {
         })?;
         f.params.check().map_err(|e| anyhow!("{}: params.{e}", path.display()))?;
         let base = path.canonicalize().ok().and_then(|p| p.parent().and_then(|d| d.parent()).map(Path::to_path_buf)).unwrap_or_default();
+        // Relative paths are relative to the project root.
+        let from_root = |p: &mut PathBuf| {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
+        };
         if let SourceConfig::Replay { file, .. } = &mut f.source {
-            if file.is_relative() {
-                *file = base.join(&*file);
-            }
+            from_root(file);
         }
-        if let Some(z) = &mut f.bridge.zenoh {
-            if z.is_relative() {
-                *z = base.join(&*z);
-            }
+        if f.model.weights.is_some() && f.params.estimator != EstimatorKind::Mountnet {
+            return Err(anyhow!("{}: model.weights is set, but params.estimator is \"classical\": a weights file needs estimator = \"mountnet\" in [params]", path.display()));
         }
-        if let Some(out) = &mut f.record.file {
-            if out.is_relative() {
-                *out = base.join(&*out);
-            }
-        }
-        if let Some(l) = &mut f.state.level_file {
-            if l.is_relative() {
-                *l = base.join(&*l);
-            }
-        }
-        if let Some(w) = &mut f.model.weights {
-            if f.params.estimator != EstimatorKind::Mountnet {
-                return Err(anyhow!("{}: model.weights is set, but params.estimator is \"classical\": a weights file needs estimator = \"mountnet\" in [params]", path.display()));
-            }
-            if w.is_relative() {
-                *w = base.join(&*w);
-            }
+        for p in [&mut f.bridge.zenoh, &mut f.record.file, &mut f.state.level_file, &mut f.model.weights].into_iter().flatten() {
+            from_root(p);
         }
         Ok(f)
     }
