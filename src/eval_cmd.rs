@@ -61,6 +61,13 @@ pub struct EvalArgs {
     /// nothing had been logged while the box was turned).
     #[arg(long, default_value_t = 0.0, value_name = "S")]
     pub change_turn_s: f64,
+    /// Drop this many seconds of data at half of every drive, as when the
+    /// unit was off or its cable out (0, the default: no gap). The change
+    /// runs' box is turned during the gap, unseen (the only way a re-mount
+    /// escapes the gyro), and their recovery is timed from the end of the
+    /// gap; the constant runs measure what a gap costs without a re-mount.
+    #[arg(long, default_value_t = 0.0, value_name = "S")]
+    pub change_gap_s: f64,
     /// Add a constant gyro bias to every sample of every drive, rad/s in the
     /// sensor frame (X,Y,Z), as an uncalibrated MEMS gyro would have (an
     /// MPU-6050's is up to a few tenths of a rad/s): measures how the
@@ -123,6 +130,8 @@ struct Report {
     /// Seconds the box takes to turn in the change runs, seen by the gyro
     /// (`--change-turn-s`; 0 = instant and unseen).
     change_turn_s: f64,
+    /// Seconds of data dropped at half of every drive (`--change-gap-s`).
+    change_gap_s: f64,
     /// The gyro bias added to every sample (`--gyro-bias`), rad/s.
     gyro_bias_rad_s: Option<Vec<f32>>,
     /// `--restart-mid-drive`, and how many runs' levelling started from
@@ -216,6 +225,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         anyhow::ensure!(b.len() == 3 && b.iter().all(|v| v.is_finite()), "--gyro-bias {b:?}: give three finite rates, X,Y,Z in rad/s");
     }
     anyhow::ensure!(a.change_turn_s.is_finite() && (0.0..=10.0).contains(&a.change_turn_s), "--change-turn-s {}: must be from 0 (instant, unseen) to 10 s", a.change_turn_s);
+    anyhow::ensure!(a.change_gap_s.is_finite() && (0.0..=120.0).contains(&a.change_gap_s), "--change-gap-s {}: must be from 0 (no gap) to 120 s", a.change_gap_s);
+    anyhow::ensure!(a.change_gap_s == 0.0 || !(a.change_turn_s > 0.0 || a.restart_mid_drive.is_some()), "--change-gap-s turns the box while nothing is logged: --change-turn-s and --restart-mid-drive do not combine with it");
     anyhow::ensure!(!(a.reset_at_change && a.change_turn_s > 0.0), "--reset-at-change and --change-turn-s measure different things (a fresh start, a turn the gyro sees): give one");
     anyhow::ensure!(a.restart_mid_drive.is_none() || !(a.reset_at_change || a.change_turn_s > 0.0), "--restart-mid-drive makes no mid-drive change runs: --reset-at-change and --change-turn-s do not apply");
     anyhow::ensure!(!(a.level_from_drive_mean && a.restart_mid_drive.is_some()), "--level-from-drive-mean and --restart-mid-drive both choose how the levelling starts: give one");
@@ -271,6 +282,11 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             drive = second;
             seed = (restart == Restart::Warm).then_some(state);
         }
+        // Half the drive, before any gap is cut out of it.
+        let half = drive.duration_s() / 2.0;
+        if a.change_gap_s > 0.0 {
+            drive = drive.without(half, a.change_gap_s);
+        }
         n_drives += 1;
         let group = f.parent().and_then(|p| p.file_name()).map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed ^ fnv1a(&name));
@@ -287,9 +303,10 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
                 break s;
             }
         };
-        let half = drive.duration_s() / 2.0;
         if half >= 15.0 && a.restart_mid_drive.is_none() {
-            let change = Change { at_s: half, second_deg: second, reset: a.reset_at_change, turn_s: a.change_turn_s };
+            // With a gap, the box is turned while nothing is logged: the new
+            // mounting holds from the first sample after it.
+            let change = Change { at_s: half + a.change_gap_s, second_deg: second, reset: a.reset_at_change, turn_s: a.change_turn_s };
             change_runs.push(run_drive(&drive, &group, base, first, Some(change), None, &cfg, &factory).map_err(anyhow::Error::msg)?);
         }
         let errs: Vec<f64> = drive_runs.iter().flat_map(|r| r.steps.iter().filter_map(|s| s.err())).collect();
@@ -353,6 +370,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         change,
         reset_at_change: a.reset_at_change,
         change_turn_s: a.change_turn_s,
+        change_gap_s: a.change_gap_s,
         gyro_bias_rad_s: a.gyro_bias.clone(),
         restart_mid_drive: a.restart_mid_drive.map(|r| (r, WarmCounts::of(&runs))),
         level_from_drive_mean: a.level_from_drive_mean.then(|| WarmCounts::of(&runs)),
@@ -409,6 +427,9 @@ fn print_report(r: &Report) {
     // The errors at 5–30 s are over the runs that have an estimate by then.
     let counts: Vec<String> = r.overall.at.iter().map(|a| format!("{}/{}", a.n, a.of)).collect();
     println!("runs with an estimate at 5/10/20/30 s: {}", counts.join(" "));
+    if r.change_gap_s > 0.0 {
+        println!("every run loses {} s of data at half the drive (--change-gap-s): the runs above keep their mounting across the gap", r.change_gap_s);
+    }
     if let Some(w) = &r.level_from_drive_mean {
         println!("levelling started settled on each drive's own mean specific force (--level-from-drive-mean, a diagnostic): {} of {} runs", w.used, w.used + w.rejected + w.cold);
     }
@@ -420,7 +441,17 @@ fn print_report(r: &Report) {
     println!(
         "mid-drive change ({} runs, ≥30°{}): back under 8° after median {} s ({:.0}% recovered, {:.0}% within 10 s), MAE after change {:.2}°",
         c.runs,
-        if r.reset_at_change { ", reset at the change".to_string() } else if r.change_turn_s > 0.0 { format!(", the box turned in {} s, seen", r.change_turn_s) } else { String::new() },
+        if r.reset_at_change && r.change_gap_s > 0.0 {
+            format!(", the box turned during a {} s gap in the data, reset at its end; times from its end", r.change_gap_s)
+        } else if r.reset_at_change {
+            ", reset at the change".to_string()
+        } else if r.change_turn_s > 0.0 {
+            format!(", the box turned in {} s, seen", r.change_turn_s)
+        } else if r.change_gap_s > 0.0 {
+            format!(", the box turned during a {} s gap in the data; times from its end", r.change_gap_s)
+        } else {
+            String::new()
+        },
         fmt_opt(c.back_under_8deg.median_s),
         c.back_under_8deg.fraction * 100.0,
         c.within_10s * 100.0,

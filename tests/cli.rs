@@ -381,6 +381,34 @@ fn eval_change_turn_is_seen_by_the_gyro_and_checked() {
     std::fs::remove_dir_all(&d2).ok();
 }
 
+/// `eval --change-gap-s S`: every run loses S seconds at half the drive, the
+/// change runs' box is turned in the gap; the report says so, the constant
+/// runs differ from those without a gap, the change runs are still made, and
+/// a value out of range or with `--change-turn-s` or `--restart-mid-drive` is
+/// a one-line error. (What the gap restart does with it is tested on a long
+/// drive in `nodes/core/tests/real_drives.rs`.)
+#[test]
+fn eval_change_gap_drops_data_at_half_and_is_checked() {
+    let (d, d2) = (tmpdir("eval-gap0"), tmpdir("eval-gap"));
+    let (plain, gap) = (eval_recordings(&d, &[]), eval_recordings(&d2, &["--change-gap-s", "10"]));
+    assert!(plain.status.success() && gap.status.success(), "{}", String::from_utf8_lossy(&gap.stderr));
+    let table = String::from_utf8_lossy(&gap.stdout);
+    assert!(table.contains("every run loses 10 s of data at half the drive"), "{table}");
+    assert!(table.contains("the box turned during a 10 s gap in the data; times from its end"), "{table}");
+    let read = |dir: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap() };
+    let (r0, r1) = (read(&d), read(&d2));
+    assert_eq!((r0["change_gap_s"].as_f64(), r1["change_gap_s"].as_f64()), (Some(0.0), Some(10.0)));
+    assert_ne!(r0["overall"], r1["overall"], "10 s missing at half changed no constant run");
+    assert_eq!(r1["change"]["runs"].as_u64(), Some(2));
+    for bad in [&["--change-gap-s", "121"][..], &["--change-gap-s", "nan"], &["--change-gap-s", "5", "--change-turn-s", "1"], &["--change-gap-s", "5", "--restart-mid-drive", "cold"]] {
+        let out = eval_recordings(&d, bad);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains("--change-gap-s") && !err.contains("panicked"), "{bad:?}: {err}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+    std::fs::remove_dir_all(&d2).ok();
+}
+
 /// `eval --restart-mid-drive cold|warm`: the runs start at half of each
 /// drive, warm from the state the first half saved; a drive whose first half
 /// leaves no state is skipped in both, the change runs are not made, and the

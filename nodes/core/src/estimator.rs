@@ -83,6 +83,19 @@ pub struct ClassicalConfig {
     pub change_restart_sigmas: f64,
     /// `change_steps` for the restarted statistics.
     pub change_restart_steps: u32,
+    /// A gap in the data of at least this many seconds starts a fresh set
+    /// of statistics in a restarted slot, whether or not `change_restart_s`
+    /// schedules any (0 = off). While nothing is logged the box may have
+    /// been re-mounted, and the gyro cannot have seen it: the set holds no
+    /// sample from before the gap, and replaces the long-term statistics at
+    /// its first step of disagreement by `change_deg` and
+    /// `gap_restart_sigmas` σ.
+    pub gap_restart_s: f64,
+    /// `change_sigmas` for the set started after a gap. A re-mount is far
+    /// likelier across a gap than at any moment of driving, so it needs
+    /// fewer σ than a restarted set (`change_restart_sigmas`) and no run
+    /// of steps.
+    pub gap_restart_sigmas: f64,
     /// Vertical-curvature evidence: the band-pass applied to a_z and the
     /// horizontal rates before they are correlated, length of the high-pass
     /// box, seconds (at most 12.8).
@@ -183,6 +196,8 @@ impl ClassicalConfig {
             ("change_memory_s", self.change_memory_s),
             ("change_restart_s", self.change_restart_s),
             ("change_restart_sigmas", self.change_restart_sigmas),
+            ("gap_restart_s", self.gap_restart_s),
+            ("gap_restart_sigmas", self.gap_restart_sigmas),
             ("straight_rad_s", self.straight_rad_s),
             ("min_turn_sigma_deg", self.min_turn_sigma_deg),
             ("change_deg", self.change_deg),
@@ -254,6 +269,8 @@ impl Default for ClassicalConfig {
             change_restarts: 6,
             change_restart_sigmas: 10.0,
             change_restart_steps: 6,
+            gap_restart_s: 5.0,
+            gap_restart_sigmas: 15.0,
             vertical_highpass_s: 10.0,
             vertical_lowpass_s: 0.5,
             vertical_correlation_steps: 0.0,
@@ -812,6 +829,9 @@ pub struct Classical {
     changes: u32,
     /// Data segment of the last moving window.
     segment: Option<u32>,
+    /// Data segment and time of the last window (moving or not), for
+    /// [`ClassicalConfig::gap_restart_s`].
+    last_window: Option<(u32, u64)>,
     /// The kinematic fit's settings (from `cfg`, built once), or none when
     /// the method does not use it.
     kin: Option<KinematicParams>,
@@ -844,6 +864,9 @@ struct Candidate {
     active: bool,
     /// Consecutive steps it has disagreed with the long-term estimate.
     disagree: u32,
+    /// Started after a gap ([`ClassicalConfig::gap_restart_s`]), and
+    /// judged by [`ClassicalConfig::gap_restart_sigmas`].
+    after_gap: bool,
 }
 
 impl Candidate {
@@ -889,6 +912,7 @@ impl Classical {
             lowpassed: [[0.0; 6]; WINDOW_LEN],
             changes: 0,
             segment: None,
+            last_window: None,
             kin: (cfg.method != ClassicalMethod::Turns).then(|| KinematicParams::of(&cfg)),
             box_turn: BoxTurn::default(),
             before_spin: None,
@@ -963,9 +987,26 @@ impl Classical {
         }
         self.since_restart_s += driven_s;
         if self.since_restart_s >= self.cfg.change_restart_s {
-            self.restarts[self.next] = Candidate { active: true, ..Candidate::default() };
-            self.next = (self.next + 1) % self.cfg.change_restarts as usize;
-            self.since_restart_s = 0.0;
+            self.restart_oldest(false);
+        }
+    }
+
+    /// Start the oldest restarted candidate afresh.
+    fn restart_oldest(&mut self, after_gap: bool) {
+        self.restarts[self.next] = Candidate { active: true, after_gap, ..Candidate::default() };
+        self.next = (self.next + 1) % self.cfg.change_restarts as usize;
+        self.since_restart_s = 0.0;
+    }
+
+    /// Start a fresh candidate after a gap of at least
+    /// [`ClassicalConfig::gap_restart_s`] before this window. The first window
+    /// of a segment holds only samples from after the gap.
+    fn restart_after_gap(&mut self, window: &Window) {
+        let last = self.last_window.replace((window.segment, window.t_ns));
+        let Some((_, t_ns)) = last.filter(|&(s, _)| s != window.segment && self.cfg.gap_restart_s > 0.0) else { return };
+        let first_ns = window.t_ns.saturating_sub(((WINDOW_LEN - 1) as f64 * 1e9 / OUTPUT_RATE_HZ) as u64);
+        if first_ns.saturating_sub(t_ns) as f64 * 1e-9 >= self.cfg.gap_restart_s {
+            self.restart_oldest(true);
         }
     }
 
@@ -978,7 +1019,8 @@ impl Classical {
         let (long, cfg) = (self.long.estimate(&self.cfg), self.cfg);
         let mut winner = self.short.disagrees(long, &cfg, cfg.change_sigmas, cfg.change_steps).then(|| self.short.stats.clone());
         for c in self.restarts_youngest_first() {
-            if c.disagrees(long, &cfg, cfg.change_restart_sigmas, cfg.change_restart_steps) && winner.is_none() {
+            let (sigmas, steps) = if c.after_gap { (cfg.gap_restart_sigmas, 1) } else { (cfg.change_restart_sigmas, cfg.change_restart_steps) };
+            if c.disagrees(long, &cfg, sigmas, steps) && winner.is_none() {
                 winner = Some(c.stats.clone());
             }
         }
@@ -1005,6 +1047,7 @@ impl Estimator for Classical {
         let n = if self.cfg.vertical_correlation_steps > 0.0 { self.band.run(window, &self.cfg, &mut self.band_out) } else { 0 };
         let turned = self.follow_box_turn(window);
         let mut remount = turned.is_some();
+        self.restart_after_gap(window);
         if moving {
             self.schedule_restart(window.fresh().len() as f64 / OUTPUT_RATE_HZ);
             let fresh = if self.cfg.lowpass_s > 0.0 { lowpass(window, self.cfg.lowpass_s, &mut self.lowpassed) } else { window.fresh() };
@@ -1063,6 +1106,8 @@ mod tests {
         assert!(bad(ClassicalConfig { change_restarts: 9, ..Default::default() }).starts_with("classical.change_restarts = 9"));
         assert!(bad(ClassicalConfig { change_restart_s: -1.0, ..Default::default() }).starts_with("classical.change_restart_s = -1"));
         assert_eq!(bad(ClassicalConfig { kinematic_min_yaw_std_rad_s: -1.0, ..Default::default() }), "classical.kinematic_min_yaw_std_rad_s = -1: must be a number, 0 or more");
+        assert_eq!(bad(ClassicalConfig { gap_restart_s: -1.0, ..Default::default() }), "classical.gap_restart_s = -1: must be a number, 0 or more");
+        assert!(bad(ClassicalConfig { gap_restart_sigmas: f64::NAN, ..Default::default() }).starts_with("classical.gap_restart_sigmas = NaN"));
         // 0 turns either detector off.
         assert_eq!(ClassicalConfig { change_memory_s: 0.0, change_restart_s: 0.0, ..Default::default() }.check(), Ok(()));
         // So does 0 the box-turn detector; a negative or missing ratio is an error.

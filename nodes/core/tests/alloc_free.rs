@@ -1,7 +1,9 @@
 //! The hot path allocates nothing: after a warm-up, `Pipeline::push` with an
 //! output Vec that has enough capacity makes no heap allocation, also
 //! through a box turned by hand in the measured phase (the classical
-//! estimator's snapshot and turn of its statistics, `box_turn`).
+//! estimator's snapshot and turn of its statistics, `box_turn`) and a 10 s
+//! gap in the data before it (the fresh statistics it starts,
+//! `classical.gap_restart_s`).
 //!
 //! The counting global allocator is in `support/counting_alloc.rs`.
 
@@ -23,6 +25,8 @@ fn pipeline_push_is_allocation_free_after_warm_up() {
     let t0 = samples[0].t_ns;
     // The box is turned by +60° in 1 s at 50 s, and the gyro sees it.
     assert!(mountnet_core::convention::rotate_samples_with_turn(&mut samples, 0.0, 60.0, t0 + 50_000_000_000, 1.0));
+    // Nothing is logged from 25 s to 35 s.
+    samples.retain(|s| !(25_000_000_000..35_000_000_000).contains(&(s.t_ns - t0)));
     let split = samples.iter().position(|s| s.t_ns - t0 >= 20_000_000_000).expect("drive shorter than 20 s");
     let (warm, rest) = samples.split_at(split);
 

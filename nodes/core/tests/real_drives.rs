@@ -743,6 +743,49 @@ fn a_box_turn_the_gyro_sees_is_followed_at_once() {
     assert_eq!(before(&seen), before(&unseen));
 }
 
+/// `classical.gap_restart_s` with `mountnet eval --change-gap-s`: 10 s of the
+/// same drive are not logged (225–235 s) and the box is turned by +70° while
+/// nothing is logged, so the gyro cannot see it. The fresh statistics started
+/// after the gap replace the old ones, and the estimate is back within 8° of
+/// the new mounting well before the statistics' detector gets it there with
+/// the gap restart off. The same gap without a re-mount changes nothing: the
+/// fresh statistics agree, and every output equals the run without them.
+#[test]
+fn a_remount_hidden_in_a_gap_is_found_by_fresh_statistics() {
+    use mountnet_core::eval::{run_drive, time_to_stay_under, Change, Run};
+    let Some(drive) = city_drive_0027() else { return };
+    let gapped = drive.without(225.0, 10.0);
+    assert!(gapped.samples.len() + 900 < drive.samples.len(), "the gap removes 10 s of 100 Hz samples");
+    let run = |gap_restart_s: f64, change: Option<Change>| {
+        let mut cfg = PipelineConfig::default();
+        cfg.classical.gap_restart_s = gap_restart_s;
+        run_drive(&gapped, "kitti", 0.0, 0.0, change, None, &cfg, &mountnet_core::pipeline::make_estimator).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let change = Change { at_s: 235.0, second_deg: 70.0, reset: false, turn_s: 0.0 };
+    let back = |r: &Run| {
+        let after: Vec<_> = r.steps.iter().filter(|s| s.t_s >= 235.0).copied().collect();
+        time_to_stay_under(&after, 8.0).map(|t| t - 235.0)
+    };
+    let (on, off) = (run(PipelineConfig::default().classical.gap_restart_s, Some(change)), run(0.0, Some(change)));
+    let (b_on, b_off) = (back(&on).expect("the gap restart finds the re-mount"), back(&off));
+    eprintln!("back under 8° after a re-mount hidden in a 10 s gap: {b_on:.1} s after the data resumed; without the gap restart {b_off:?} s");
+    // The first window after the gap needs 5 s of samples and the fit 5 s
+    // more (`kinematic_min_s`); the old statistics' 20 s short-term memory
+    // takes far longer to let the old mounting go.
+    assert!(b_on <= 20.0, "back under 8° after {b_on:.1} s");
+    assert!(b_off.is_none_or(|b| b > b_on + 10.0), "without the gap restart back after {b_off:?} s, with it {b_on:.1} s");
+    // A gap with no re-mount: the fresh statistics never disagree.
+    let yaws = |r: &Run| r.steps.iter().map(|s| s.yaw_deg).collect::<Vec<_>>();
+    assert_eq!(yaws(&run(5.0, None)), yaws(&run(0.0, None)));
+    // Gaps shorter than the setting (this drive's own, at most 1.9 s) start nothing.
+    let whole = |gap_restart_s: f64| {
+        let mut cfg = PipelineConfig::default();
+        cfg.classical.gap_restart_s = gap_restart_s;
+        yaws(&run_drive(&drive, "kitti", 0.0, 0.0, Some(Change { at_s: 230.0, ..change }), None, &cfg, &mountnet_core::pipeline::make_estimator).unwrap_or_else(|e| panic!("{e}")))
+    };
+    assert_eq!(whole(5.0), whole(0.0));
+}
+
 /// A constant yaw-rate bias (an uncalibrated MEMS gyro's) added to real
 /// drives: over the second half of the drive the estimate stays near the
 /// unbiased drive's (mean difference) with the learner, and without it the
