@@ -303,7 +303,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
                 break s;
             }
         };
-        if half >= 15.0 && a.restart_mid_drive.is_none() {
+        // A change run needs 15 s of data before the change and after it
+        // (after the gap, with one).
+        if half >= 15.0 && half + a.change_gap_s + 15.0 <= drive.duration_s() && a.restart_mid_drive.is_none() {
             // With a gap, the box is turned while nothing is logged: the new
             // mounting holds from the first sample after it.
             let change = Change { at_s: half + a.change_gap_s, second_deg: second, reset: a.reset_at_change, turn_s: a.change_turn_s };

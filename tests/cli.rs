@@ -399,7 +399,8 @@ fn eval_change_gap_drops_data_at_half_and_is_checked() {
     let (r0, r1) = (read(&d), read(&d2));
     assert_eq!((r0["change_gap_s"].as_f64(), r1["change_gap_s"].as_f64()), (Some(0.0), Some(10.0)));
     assert_ne!(r0["overall"], r1["overall"], "10 s missing at half changed no constant run");
-    assert_eq!(r1["change"]["runs"].as_u64(), Some(2));
+    // A change run needs 15 s after the gap: the 45 s recording 0029 has 12.5 s.
+    assert_eq!((r0["change"]["runs"].as_u64(), r1["change"]["runs"].as_u64()), (Some(2), Some(1)));
     for bad in [&["--change-gap-s", "121"][..], &["--change-gap-s", "nan"], &["--change-gap-s", "5", "--change-turn-s", "1"], &["--change-gap-s", "5", "--restart-mid-drive", "cold"]] {
         let out = eval_recordings(&d, bad);
         let err = String::from_utf8_lossy(&out.stderr);
