@@ -92,9 +92,11 @@ pub struct ClassicalConfig {
     /// `gap_restart_sigmas` σ.
     pub gap_restart_s: f64,
     /// `change_sigmas` for the set started after a gap. A re-mount is far
-    /// likelier across a gap than at any moment of driving, so it needs
-    /// fewer σ than a restarted set (`change_restart_sigmas`) and no run
-    /// of steps.
+    /// likelier across a gap than at any moment of driving, so one step of
+    /// disagreement decides (no run of steps, unlike `change_restart_steps`);
+    /// 15 σ, more than a restarted set's `change_restart_sigmas`, keeps a
+    /// young set's too-small σ from switching when nothing was re-mounted
+    /// (see the README, "A re-mount hidden in a gap").
     pub gap_restart_sigmas: f64,
     /// Vertical-curvature evidence: the band-pass applied to a_z and the
     /// horizontal rates before they are correlated, length of the high-pass
@@ -807,10 +809,12 @@ fn lowpass<'a>(w: &Window, length_s: f64, out: &'a mut [[f32; 6]; WINDOW_LEN]) -
 ///   with weights from their approximate angular variances.
 /// - Re-mount: candidate statistics run alongside, a set with a short
 ///   memory ([`ClassicalConfig::change_memory_s`]) and sets restarted every
-///   few seconds ([`ClassicalConfig::change_restart_s`]). When one disagrees
-///   with the long-term estimate by more than `change_deg` (and
-///   `change_sigmas` σ) for `change_steps` steps (the restarted sets: their
-///   own σ and steps), it replaces the long-term statistics, and the output
+///   few seconds ([`ClassicalConfig::change_restart_s`]), and a set started
+///   after a gap in the data ([`ClassicalConfig::gap_restart_s`]). When one
+///   disagrees with the long-term estimate by more than `change_deg` (and
+///   `change_sigmas` σ) for `change_steps` steps (the restarted sets and the
+///   set after a gap: their own σ and steps), it replaces the long-term
+///   statistics, and the output
 ///   says so ([`Evidence::remount`]) so that the smoother restarts.
 #[derive(Clone, Debug)]
 pub struct Classical {
