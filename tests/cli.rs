@@ -326,6 +326,11 @@ fn eval_writes_table_json_and_plots() {
 
 /// `mountnet eval` over the two recordings, one rotation, seed 7, into `dir`,
 /// with `extra` arguments.
+/// The `eval.json` an eval wrote to `dir`.
+fn eval_json(dir: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap()
+}
+
 fn eval_recordings(dir: &std::path::Path, extra: &[&str]) -> std::process::Output {
     let data = root().join("recordings");
     let mut args = vec!["eval", "--data", data.to_str().unwrap(), "--rotations", "1", "--seed", "7", "--no-plots", "--out", dir.to_str().unwrap()];
@@ -341,8 +346,7 @@ fn eval_gyro_bias_is_added_to_every_sample_and_checked() {
     let (d, d2) = (tmpdir("eval-bias0"), tmpdir("eval-bias"));
     let (plain, biased) = (eval_recordings(&d, &[]), eval_recordings(&d2, &["--gyro-bias", "0,0,-0.05"]));
     assert!(plain.status.success() && biased.status.success(), "{}", String::from_utf8_lossy(&biased.stderr));
-    let read = |dir: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap() };
-    let (r0, r1) = (read(&d), read(&d2));
+    let (r0, r1) = (eval_json(&d), eval_json(&d2));
     assert_eq!(r0["gyro_bias_rad_s"], serde_json::Value::Null);
     assert_eq!(r1["gyro_bias_rad_s"], serde_json::json!([0.0, 0.0, -0.05]));
     assert_ne!(r0["overall"]["smoothed"], r1["overall"]["smoothed"], "a 0.05 rad/s yaw-rate bias changed nothing");
@@ -366,8 +370,7 @@ fn eval_change_turn_is_seen_by_the_gyro_and_checked() {
     assert!(instant.status.success() && seen.status.success(), "{}", String::from_utf8_lossy(&seen.stderr));
     let table = String::from_utf8_lossy(&seen.stdout);
     assert!(table.contains("the box turned in 1 s, seen"), "{table}");
-    let read = |dir: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap() };
-    let (r0, r1) = (read(&d), read(&d2));
+    let (r0, r1) = (eval_json(&d), eval_json(&d2));
     assert_eq!((r0["change_turn_s"].as_f64(), r1["change_turn_s"].as_f64()), (Some(0.0), Some(1.0)));
     assert_eq!(r0["overall"], r1["overall"]);
     assert_eq!(r1["change"]["runs"].as_u64(), Some(2));
@@ -395,8 +398,7 @@ fn eval_change_gap_drops_data_at_half_and_is_checked() {
     let table = String::from_utf8_lossy(&gap.stdout);
     assert!(table.contains("every run loses 10 s of data at half the drive"), "{table}");
     assert!(table.contains("the box turned during a 10 s gap in the data; times from its end"), "{table}");
-    let read = |dir: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap() };
-    let (r0, r1) = (read(&d), read(&d2));
+    let (r0, r1) = (eval_json(&d), eval_json(&d2));
     assert_eq!((r0["change_gap_s"].as_f64(), r1["change_gap_s"].as_f64()), (Some(0.0), Some(10.0)));
     assert_ne!(r0["overall"], r1["overall"], "10 s missing at half changed no constant run");
     // A change run needs 15 s after the gap: the 45 s recording 0029 has 12.5 s.
@@ -422,8 +424,7 @@ fn eval_restart_mid_drive_compares_cold_and_warm_levelling() {
     let table = String::from_utf8_lossy(&warm.stdout);
     assert!(table.contains("restarted at half of each drive, levelling Warm") && table.contains("the levelling of 1 of 1 runs started from the saved level state (0 rejected it, 0 started cold)"), "{table}");
     assert!(!table.contains("mid-drive change ("), "change runs were made: {table}");
-    let read = |dir: &std::path::Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap() };
-    let (rc, rw) = (read(&d), read(&d2));
+    let (rc, rw) = (eval_json(&d), eval_json(&d2));
     assert_eq!(rc["restart_mid_drive"][0], "cold");
     assert_eq!(rc["restart_mid_drive"][1]["cold"].as_u64(), Some(1));
     assert_eq!(rw["restart_mid_drive"][1]["used"].as_u64(), Some(1));
@@ -440,7 +441,7 @@ fn eval_restart_mid_drive_compares_cold_and_warm_levelling() {
     let (plain, mean) = (eval_recordings(&d3, &[]), eval_recordings(&d4, &["--level-from-drive-mean"]));
     assert!(plain.status.success() && mean.status.success());
     assert!(String::from_utf8_lossy(&mean.stdout).contains("settled on each drive's own mean specific force (--level-from-drive-mean, a diagnostic): 2 of 2 runs"), "{}", String::from_utf8_lossy(&mean.stdout));
-    assert_ne!(read(&d3)["overall"], read(&d4)["overall"], "--level-from-drive-mean changed nothing");
+    assert_ne!(eval_json(&d3)["overall"], eval_json(&d4)["overall"], "--level-from-drive-mean changed nothing");
     let out = eval_recordings(&d, &["--restart-mid-drive", "warm", "--level-from-drive-mean"]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("give one"));
     std::fs::remove_dir_all(&d3).ok();
