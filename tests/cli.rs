@@ -326,6 +326,13 @@ fn eval_writes_table_json_and_plots() {
 
 /// `mountnet eval` over the two recordings, one rotation, seed 7, into `dir`,
 /// with `extra` arguments.
+/// An eval with `extra` fails with an error (no panic) that says each of `says`.
+fn assert_eval_refuses(dir: &std::path::Path, extra: &[&str], says: &[&str]) {
+    let out = eval_recordings(dir, extra);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && says.iter().all(|s| err.contains(s)) && !err.contains("panicked"), "{extra:?}: {err}");
+}
+
 /// The `eval.json` an eval wrote to `dir`.
 fn eval_json(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap()
@@ -351,9 +358,7 @@ fn eval_gyro_bias_is_added_to_every_sample_and_checked() {
     assert_eq!(r1["gyro_bias_rad_s"], serde_json::json!([0.0, 0.0, -0.05]));
     assert_ne!(r0["overall"]["smoothed"], r1["overall"]["smoothed"], "a 0.05 rad/s yaw-rate bias changed nothing");
     for bad in ["0,1", "0,0,nan"] {
-        let out = eval_recordings(&d, &["--gyro-bias", bad]);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success() && err.contains("--gyro-bias") && err.contains("three finite rates") && !err.contains("panicked"), "{bad}: {err}");
+        assert_eval_refuses(&d, &["--gyro-bias", bad], &["--gyro-bias", "three finite rates"]);
     }
     std::fs::remove_dir_all(&d).ok();
     std::fs::remove_dir_all(&d2).ok();
@@ -376,9 +381,7 @@ fn eval_change_turn_is_seen_by_the_gyro_and_checked() {
     assert_eq!(r1["change"]["runs"].as_u64(), Some(2));
     assert_ne!(r0["change"]["after_change"], r1["change"]["after_change"], "a turn the gyro saw changed nothing after the change");
     for bad in [&["--change-turn-s", "11"][..], &["--change-turn-s", "nan"], &["--change-turn-s", "1", "--reset-at-change"]] {
-        let out = eval_recordings(&d, bad);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success() && err.contains("--change-turn-s") && !err.contains("panicked"), "{bad:?}: {err}");
+        assert_eval_refuses(&d, bad, &["--change-turn-s"]);
     }
     std::fs::remove_dir_all(&d).ok();
     std::fs::remove_dir_all(&d2).ok();
@@ -404,9 +407,7 @@ fn eval_change_gap_drops_data_at_half_and_is_checked() {
     // A change run needs 15 s after the gap: the 45 s recording 0029 has 12.5 s.
     assert_eq!((r0["change"]["runs"].as_u64(), r1["change"]["runs"].as_u64()), (Some(2), Some(1)));
     for bad in [&["--change-gap-s", "121"][..], &["--change-gap-s", "nan"], &["--change-gap-s", "5", "--change-turn-s", "1"], &["--change-gap-s", "5", "--restart-mid-drive", "cold"]] {
-        let out = eval_recordings(&d, bad);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success() && err.contains("--change-gap-s") && !err.contains("panicked"), "{bad:?}: {err}");
+        assert_eval_refuses(&d, bad, &["--change-gap-s"]);
     }
     std::fs::remove_dir_all(&d).ok();
     std::fs::remove_dir_all(&d2).ok();
