@@ -67,8 +67,11 @@ fn clients_talk_through_a_router() {
     let vehicle = client(&ep, &[]).unwrap();
     let dash = client(&ep, &[]).unwrap();
     let (got, _sub) = collect(&dash, "mountnet/*/yaw");
-    std::thread::sleep(Duration::from_millis(300));
-    let p = vehicle.declare_publisher("mountnet/van-1/yaw").express(true).wait().unwrap();
+    // Block, not drop, when the link is busy (a loaded CI machine), and
+    // publish only once the router has passed the subscription on: a fixed
+    // 300 ms wait lost the first sample under load.
+    let p = vehicle.declare_publisher("mountnet/van-1/yaw").express(true).congestion_control(zenoh::qos::CongestionControl::Block).wait().unwrap();
+    assert!(wait_until(Duration::from_secs(5), || p.matching_status().wait().is_ok_and(|m| m.matching())), "the subscription never reached the publisher");
     for i in 0..20 {
         p.put(format!("{{\"n\":{i}}}")).wait().unwrap();
     }
