@@ -833,9 +833,10 @@ pub struct Classical {
     changes: u32,
     /// Data segment of the last moving window.
     segment: Option<u32>,
-    /// Data segment and time of the last window (moving or not), for
+    /// The last window (moving or not): its segment, the time and the
+    /// sequence number of its newest sample, for
     /// [`ClassicalConfig::gap_restart_s`].
-    last_window: Option<(u32, u64)>,
+    last_window: Option<LastWindow>,
     /// The kinematic fit's settings (from `cfg`, built once), or none when
     /// the method does not use it.
     kin: Option<KinematicParams>,
@@ -851,6 +852,33 @@ pub struct Classical {
 /// axis of the estimate from before it, when that estimate's σ is at most
 /// this, radians (10°); otherwise by the whole horizontal velocity change.
 const LATERAL_MAX_SIGMA_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
+
+/// The newest sample of the last window a [`Classical`] saw, for
+/// [`ClassicalConfig::gap_restart_s`].
+#[derive(Clone, Copy, Debug)]
+struct LastWindow {
+    segment: u32,
+    t_ns: u64,
+    seq: u64,
+}
+
+impl LastWindow {
+    /// Seconds without data between this window's newest sample and
+    /// `first`'s oldest, `first` being the first window of a later segment.
+    /// The samples in between that reached no window (the old segment's
+    /// last few, fewer than a step, and a segment too short for a window)
+    /// are taken off by their sequence numbers, which run on across a gap
+    /// on the 20 Hz grid. Where they do not (the numbering started again)
+    /// the gap is timed from this window's newest sample.
+    fn gap_before(&self, first: &Window) -> f64 {
+        let period_ns = 1e9 / OUTPUT_RATE_HZ;
+        let oldest_ns = first.t_ns.saturating_sub(((WINDOW_LEN - 1) as f64 * period_ns) as u64);
+        let oldest_seq = first.seq.saturating_sub(WINDOW_LEN as u64 - 1);
+        let unseen = oldest_seq.checked_sub(self.seq + 1).unwrap_or(0);
+        let data_ns = (unseen as f64 * period_ns) as u64;
+        oldest_ns.saturating_sub(self.t_ns).saturating_sub(data_ns) as f64 * 1e-9
+    }
+}
 
 /// Every set of statistics of a [`Classical`], for [`Classical::before_spin`].
 #[derive(Clone, Debug)]
@@ -1006,10 +1034,9 @@ impl Classical {
     /// [`ClassicalConfig::gap_restart_s`] before this window. The first window
     /// of a segment holds only samples from after the gap.
     fn restart_after_gap(&mut self, window: &Window) {
-        let last = self.last_window.replace((window.segment, window.t_ns));
-        let Some((_, t_ns)) = last.filter(|&(s, _)| s != window.segment && self.cfg.gap_restart_s > 0.0) else { return };
-        let first_ns = window.t_ns.saturating_sub(((WINDOW_LEN - 1) as f64 * 1e9 / OUTPUT_RATE_HZ) as u64);
-        if first_ns.saturating_sub(t_ns) as f64 * 1e-9 >= self.cfg.gap_restart_s {
+        let last = self.last_window.replace(LastWindow { segment: window.segment, t_ns: window.t_ns, seq: window.seq });
+        let Some(last) = last.filter(|l| l.segment != window.segment && self.cfg.gap_restart_s > 0.0) else { return };
+        if last.gap_before(window) >= self.cfg.gap_restart_s {
             self.restart_oldest(true);
         }
     }
@@ -1097,6 +1124,42 @@ impl Estimator for Classical {
 mod tests {
     use super::*;
     use crate::window::STEP_LEN;
+
+    /// A gap is the time without data: the few samples of the old segment
+    /// after its last window count as data (at 20 Hz, up to 0.45 s), and so
+    /// do the samples of a segment too short for a window. Timed from the
+    /// last window, a gap of 4.8 s would have looked like 5.25 s and
+    /// started a fresh set at `gap_restart_s` = 5.
+    #[test]
+    fn a_gap_is_timed_from_the_last_sample_before_it() {
+        // The last window of segment 0: newest sample at 100 s, seq 1999.
+        let last = Window { t_ns: 100_000_000_000, seq: 1999, segment: 0, new_samples: STEP_LEN, ..Window::default() };
+        // The first window of a later segment whose oldest sample comes
+        // `gap_s` after the old segment's last one, `tail` samples after
+        // `last`'s newest; `seq_oldest` numbers that oldest sample.
+        let first = |gap_s: f64, tail: u64, seq_oldest: u64, segment: u32| {
+            let oldest_ns = 100_000_000_000 + tail * 50_000_000 + (gap_s * 1e9) as u64;
+            Window { t_ns: oldest_ns + 99 * 50_000_000, seq: seq_oldest + 99, segment, new_samples: WINDOW_LEN, ..Window::default() }
+        };
+        let restarted = |next: &Window| {
+            let mut c = Classical::new(ClassicalConfig::default());
+            c.update(&last, false);
+            c.update(next, false);
+            c.restarts.iter().any(|r| r.active && r.after_gap)
+        };
+        assert_eq!(ClassicalConfig::default().gap_restart_s, 5.0);
+        // 9 samples after the last window (2000..=2008), then 4.8 s without data.
+        assert!(!restarted(&first(4.8, 9, 2009, 1)));
+        assert!(restarted(&first(5.1, 9, 2009, 1)));
+        // A 2 s segment (40 samples) between two gaps: their sum counts.
+        let two_gaps = |each_s: f64| first(2.0 * each_s, 9 + 40, 2009 + 40, 2);
+        assert!(!restarted(&two_gaps(2.4)));
+        assert!(restarted(&two_gaps(2.55)));
+        // The numbering started again (seq below the last window's): timed
+        // from the last window, 4.8 + 0.45 s.
+        assert!(restarted(&first(4.8, 9, 0, 1)));
+        assert!(!restarted(&first(4.5, 9, 0, 1)));
+    }
 
     #[test]
     fn check_names_the_bad_key_and_accepts_the_defaults() {
