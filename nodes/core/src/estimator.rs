@@ -874,7 +874,7 @@ impl LastWindow {
         let period_ns = 1e9 / OUTPUT_RATE_HZ;
         let oldest_ns = first.t_ns.saturating_sub(((WINDOW_LEN - 1) as f64 * period_ns) as u64);
         let oldest_seq = first.seq.saturating_sub(WINDOW_LEN as u64 - 1);
-        let unseen = oldest_seq.checked_sub(self.seq + 1).unwrap_or(0);
+        let unseen = oldest_seq.checked_sub(self.seq.saturating_add(1)).unwrap_or(0);
         let data_ns = (unseen as f64 * period_ns) as u64;
         oldest_ns.saturating_sub(self.t_ns).saturating_sub(data_ns) as f64 * 1e-9
     }
