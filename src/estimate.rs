@@ -142,6 +142,7 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
     let moving = steps.iter().filter(|s| s.state == mountnet_core::message::EstimateState::Tracking).count();
     let stationary = steps.iter().filter(|s| s.state == mountnet_core::message::EstimateState::Stationary).count();
     writeln!(out, "steps:      {} ({} tracking, {} stationary)", steps.len(), moving, stationary)?;
+    writeln!(out, "re-mounts:  {}", pipeline.remounts().describe(t0))?;
     writeln!(out, "gyro:       {} (taken off every window)", pipeline.yaw_rate_bias())?;
     writeln!(out, "level:      {}", pipeline.warm_start_outcome())?;
     writeln!(out, "input:      {}", describe_drops(&stats))?;

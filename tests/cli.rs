@@ -140,10 +140,63 @@ fn summary_reports_angle_convergence_and_drops() {
     assert!(s.contains("converged:"), "{s}");
     assert!(s.contains("repeated or backwards timestamps"), "{s}");
     assert!(s.contains("1 gap over 0.2 s"), "{s}");
+    assert!(s.contains("\nre-mounts:  none detected\n"), "{s}");
     // The yaw-rate bias line: this drive never stands, so any bias comes from the most common yaw rate.
     assert!(s.lines().any(|l| l.starts_with("gyro:       ") && (l.contains("most common yaw rate") || l.contains("no yaw-rate bias learned"))), "{s}");
     let off = String::from_utf8(mountnet(&["estimate", f.to_str().unwrap(), "--param", "motion.yaw_bias_mode_s=0"]).stdout).unwrap();
     assert!(off.contains("gyro:       no yaw-rate bias learned"), "{off}");
+}
+
+/// `estimate` says when the estimator declared a re-mount. KITTI
+/// 2011_10_03_drive_0027 from `../shared/data` loses 10 s at 225 s, and from
+/// 235 s its readings are turned by −70° about up (a mounting of −70°): a
+/// box re-mounted while nothing was logged. The fresh statistics started
+/// after the gap find it (`classical.gap_restart_s`); with that off, and on
+/// the drive without a re-mount, none is reported.
+#[test]
+fn estimate_reports_the_remounts_it_detected() {
+    let src = root().join("../shared/data/kitti/2011_10_03_drive_0027_extract.csv");
+    let Ok(text) = std::fs::read_to_string(&src) else {
+        eprintln!("note: {} not found, skipped", src.display());
+        return;
+    };
+    let (s, c) = (-70f64).to_radians().sin_cos();
+    let mut csv = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let mut f: Vec<String> = line.split(',').map(str::to_owned).collect();
+        let t: f64 = if i == 0 { 0.0 } else { f[0].parse().unwrap() };
+        if i > 0 && (225.0..235.0).contains(&t) {
+            continue;
+        }
+        if i > 0 && t >= 235.0 {
+            // Acceleration (columns 1, 2) and angular rate (4, 5) about z.
+            for (x, y) in [(1, 2), (4, 5)] {
+                let (a, b): (f64, f64) = (f[x].parse().unwrap(), f[y].parse().unwrap());
+                f[x] = format!("{}", c * a - s * b);
+                f[y] = format!("{}", s * a + c * b);
+            }
+        }
+        csv.push_str(&f.join(","));
+        csv.push('\n');
+    }
+    let dir = tmpdir("estimate_remounts");
+    let path = write(&dir, "remounted.csv", csv.as_bytes());
+    let summary = |extra: &[&str]| {
+        let out = mountnet(&[&["estimate", path.to_str().unwrap()], extra].concat());
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let line = |s: &str, key: &str| s.lines().find(|l| l.starts_with(key)).unwrap_or_else(|| panic!("no {key} line in {s}")).to_owned();
+    let on = summary(&[]);
+    let remounts = line(&on, "re-mounts:  ");
+    let at: f64 = remounts.split("the last at t = ").nth(1).and_then(|r| r.split(' ').next()).and_then(|t| t.parse().ok()).unwrap_or_else(|| panic!("{remounts}"));
+    assert!(remounts.starts_with("re-mounts:  1 detected"), "{on}");
+    // The first window after the gap needs 5 s of samples; the fit 5 s more.
+    assert!((235.0..255.0).contains(&at), "{on}");
+    let fin: f64 = line(&on, "final yaw:").split_whitespace().nth(2).and_then(|y| y.trim_end_matches('°').parse().ok()).unwrap();
+    assert!(wrap(fin + 70.0).abs() < 5.0, "{on}");
+    let off = summary(&["--param", "classical.gap_restart_s=0", "--param", "classical.change_memory_s=0"]);
+    assert_eq!(line(&off, "re-mounts:  "), "re-mounts:  none detected", "{off}");
 }
 
 #[test]

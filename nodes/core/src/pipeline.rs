@@ -308,6 +308,28 @@ pub fn make_estimator(cfg: &PipelineConfig) -> Result<Box<dyn Estimator>, String
     }
 }
 
+/// The re-mounts an estimator declared ([`crate::estimator::Evidence::remount`]:
+/// a box turn it followed, or statistics that disagreed and replaced the
+/// old ones).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Remounts {
+    /// How many.
+    pub count: u32,
+    /// Time of the last one's step, on the pipeline clock.
+    pub last_ns: Option<u64>,
+}
+
+impl Remounts {
+    /// One line for people: "none detected", or how many and when the last
+    /// was, in seconds after `t0_ns`.
+    pub fn describe(&self, t0_ns: u64) -> String {
+        match self.last_ns {
+            None => "none detected".into(),
+            Some(t) => format!("{} detected, the last at t = {:.1} s (the estimate since then is about the new mounting)", self.count, t.saturating_sub(t0_ns) as f64 * 1e-9),
+        }
+    }
+}
+
 /// The inference stage: levelled samples in, one raw yaw per 0.5 s step out.
 pub struct InferStage {
     windower: Windower,
@@ -319,12 +341,13 @@ pub struct InferStage {
     /// The current window with the bias taken off.
     unbiased: Window,
     seq: u64,
+    remounts: Remounts,
 }
 
 impl InferStage {
     /// A stage around `estimator`.
     pub fn new(estimator: Box<dyn Estimator>, motion: MotionConfig) -> Self {
-        InferStage { windower: Windower::new(), estimator, motion, bias: YawRateBias::default(), unbiased: Window::default(), seq: 0 }
+        InferStage { windower: Windower::new(), estimator, motion, bias: YawRateBias::default(), unbiased: Window::default(), seq: 0, remounts: Remounts::default() }
     }
 
     /// The yaw-rate bias learned so far (a sensor property: a reset of the
@@ -336,6 +359,12 @@ impl InferStage {
     /// The estimator's name.
     pub fn estimator_name(&self) -> &'static str {
         self.estimator.name()
+    }
+
+    /// The re-mounts the estimator declared so far (a reset command does
+    /// not count, and keeps the count).
+    pub fn remounts(&self) -> Remounts {
+        self.remounts
     }
 
     /// Forget the learned alignment.
@@ -352,7 +381,13 @@ impl Stage for InferStage {
     }
 
     fn summary(&self) -> Option<String> {
-        self.motion.learns_yaw_bias().then(|| self.bias.to_string())
+        let bias = self.motion.learns_yaw_bias().then(|| self.bias.to_string());
+        // The last log line's clock is the pipeline's: t = 0 is its epoch.
+        let remounts = (self.remounts.count > 0).then(|| format!("re-mounts: {}", self.remounts.describe(0)));
+        match (bias, remounts) {
+            (Some(b), Some(r)) => Some(format!("{b}; {r}")),
+            (b, r) => b.or(r),
+        }
     }
 
     fn push(&mut self, s: &LevelSample, out: &mut Vec<RawYaw>) {
@@ -374,6 +409,8 @@ impl Stage for InferStage {
             }
             if ev.remount {
                 raw.flags |= RAW_FLAG_REMOUNT;
+                self.remounts.count += 1;
+                self.remounts.last_ns = Some(s.t_ns);
             }
             if ev.accumulated {
                 raw.flags |= RAW_FLAG_ACCUMULATED;
@@ -437,6 +474,11 @@ impl Pipeline {
         self.infer.estimator_name()
     }
 
+    /// The re-mounts the estimator declared ([`InferStage::remounts`]).
+    pub fn remounts(&self) -> Remounts {
+        self.infer.remounts()
+    }
+
     /// Start the levelling from a saved state ([`Preprocessor::warm_start`]).
     pub fn warm_start_level(&mut self, state: LevelState) {
         self.pre.warm_start(state);
@@ -480,6 +522,15 @@ impl Pipeline {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn remounts_say_how_many_and_when_the_last_was() {
+        assert_eq!(Remounts::default().describe(0), "none detected");
+        let r = Remounts { count: 2, last_ns: Some(12_345_000_000) };
+        assert_eq!(r.describe(2_000_000_000), "2 detected, the last at t = 10.3 s (the estimate since then is about the new mounting)");
+        // A start after the last one (another clock) does not underflow.
+        assert!(r.describe(20_000_000_000).contains("t = 0.0 s"));
+    }
 
     #[test]
     fn the_kept_preprocessor_saves_its_level_state_and_starts_from_it() {
