@@ -146,6 +146,15 @@ pub struct ClassicalConfig {
     /// lateral force and a yaw rate that are correlated, which the fit
     /// would read as a speed (see the README, "The yaw-rate noise floor").
     pub kinematic_min_yaw_std_rad_s: f64,
+    /// Kinematic method: each segment also has its own levelling error, a
+    /// horizontal force g·tilt that is constant in the ground's frame, so
+    /// that in the box's it turns by −yaw as the car turns (a leveller that
+    /// started while the car accelerated or turned holds one for its first
+    /// minute). Its two components are eliminated like the start speed,
+    /// with a ridge worth this many seconds of samples (0 = off; default
+    /// 0.5): a weaker one lets a car pulling away from a stop fit as a
+    /// tilt (see the README, "The levelling error's force").
+    pub kinematic_tilt_ridge_s: f64,
     /// Low-pass the samples that enter the turn, straight-axis and
     /// kinematic statistics with a causal moving average of this length,
     /// seconds (0 = off; at most 5; default 0.5).  Vehicle dynamics are
@@ -212,6 +221,7 @@ impl ClassicalConfig {
             ("kinematic_gate_sigmas", self.kinematic_gate_sigmas),
             ("kinematic_min_s", self.kinematic_min_s),
             ("kinematic_min_yaw_std_rad_s", self.kinematic_min_yaw_std_rad_s),
+            ("kinematic_tilt_ridge_s", self.kinematic_tilt_ridge_s),
             ("min_turning_s", self.min_turning_s),
             ("turns_alone_min_turning_s", self.turns_alone_min_turning_s),
             ("box_turn_deg", self.box_turn_deg),
@@ -284,6 +294,7 @@ impl Default for ClassicalConfig {
             kinematic_bias: true,
             kinematic_min_s: 5.0,
             kinematic_min_yaw_std_rad_s: 0.003,
+            kinematic_tilt_ridge_s: 0.5,
             lowpass_s: 0.5,
             min_turning_s: 8.0,
             turns_alone_min_turning_s: 15.0,
@@ -517,6 +528,14 @@ struct Kinematic {
     g: [f64; 6],
     g_sum: [f64; 3],
     a_sum: [f64; 2],
+    /// With [`KinematicParams::tilt_ridge`]: the yaw turned since the
+    /// segment began, ∫cos and ∫sin of it, their sums over the samples, and
+    /// Σ x xᵀ (upper triangle, row by row) of x = (g, −1, the two leak
+    /// regressors).
+    psi: f64,
+    cs: [f64; 2],
+    cs_sum: [f64; 2],
+    x: [f64; 21],
     /// The settings of the last sample.
     params: KinematicParams,
 }
@@ -530,6 +549,9 @@ struct KinematicParams {
     bias: bool,
     /// The least yaw-rate variance (rad²/s²) for a segment's speed.
     min_yaw_var: f64,
+    /// [`ClassicalConfig::kinematic_tilt_ridge_s`] in samples: the ridge on
+    /// the levelling error's two components (0 = off).
+    tilt_ridge: f64,
 }
 
 impl KinematicParams {
@@ -538,6 +560,7 @@ impl KinematicParams {
             segment: (cfg.kinematic_segment_s * OUTPUT_RATE_HZ).round() as usize,
             bias: cfg.kinematic_bias,
             min_yaw_var: cfg.kinematic_min_yaw_std_rad_s.powi(2),
+            tilt_ridge: cfg.kinematic_tilt_ridge_s * OUTPUT_RATE_HZ,
         }
     }
 }
@@ -569,6 +592,22 @@ impl Kinematic {
         }
         self.a_sum[0] += self.a[0];
         self.a_sum[1] += self.a[1];
+        if params.tilt_ridge > 0.0 {
+            self.psi += wz * Self::DT;
+            let (sp, cp) = self.psi.sin_cos();
+            self.cs[0] += cp * Self::DT;
+            self.cs[1] += sp * Self::DT;
+            self.cs_sum[0] += self.cs[0];
+            self.cs_sum[1] += self.cs[1];
+            let x = [g[0], g[1], g[2], -1.0, sp + self.cs[0] * wz, -cp + self.cs[1] * wz];
+            let mut k = 0;
+            for i in 0..6 {
+                for j in i..6 {
+                    self.x[k] += x[i] * x[j];
+                    k += 1;
+                }
+            }
+        }
         self.len += 1;
         if self.len >= params.segment.max(2) {
             self.close();
@@ -587,6 +626,9 @@ impl Kinematic {
         let mean_a = [self.a_sum[0] / n, self.a_sum[1] / n];
         // Yaw-rate variation at or below the noise floor carries no speed.
         let floor = 1e-12_f64.max(n * self.params.min_yaw_var);
+        if self.params.tilt_ridge > 0.0 {
+            return self.open_parts_tilt(n, mean_a, floor);
+        }
         if self.params.bias {
             // Nuisance block [[g22, g23], [g23, g33]] for (s₀, c); g·3 = −Σ g·.
             let ([s0, s1, s2], g33) = (self.g_sum, n);
@@ -613,6 +655,72 @@ impl Kinematic {
         (q, v, g22)
     }
 
+    /// [`Kinematic::open_parts`] with the levelling error's force eliminated
+    /// too ([`KinematicParams::tilt_ridge`]).
+    fn open_parts_tilt(&self, n: f64, mean_a: [f64; 2], floor: f64) -> ([f64; 3], [f64; 2], f64) {
+        let at = |i: usize, j: usize| {
+            let (i, j) = if i <= j { (i, j) } else { (j, i) };
+            self.x[i * 6 - i * (i + 1) / 2 + j]
+        };
+        // Nuisance: s₀, c (with the bias), β₁, β₂.
+        let idx: &[usize] = if self.params.bias { &[2, 3, 4, 5] } else { &[2, 4, 5] };
+        let m = idx.len();
+        let mut a = [[0.0; 7]; 4];
+        for (r, &i) in idx.iter().enumerate() {
+            for (c, &j) in idx.iter().enumerate() {
+                a[r][c] = at(i, j);
+            }
+            a[r][r] += 1e-9 * (1.0 + a[r][r].abs());
+            if i >= 4 {
+                a[r][r] += self.params.tilt_ridge;
+            }
+            // Right-hand sides: G_nu (2 columns) and e₀.
+            a[r][m] = at(i, 0);
+            a[r][m + 1] = at(i, 1);
+            a[r][m + 2] = if r == 0 { 1.0 } else { 0.0 };
+        }
+        // Gauss–Jordan with partial pivoting.
+        for c in 0..m {
+            let p = (c..m).max_by(|&x, &y| a[x][c].abs().total_cmp(&a[y][c].abs())).unwrap_or(c);
+            a.swap(c, p);
+            let d = a[c][c];
+            if d.abs() < 1e-300 {
+                return ([at(0, 0), at(0, 1), at(1, 1)], [0.0; 2], 0.0);
+            }
+            for k in 0..m + 3 {
+                a[c][k] /= d;
+            }
+            for r in 0..m {
+                if r != c {
+                    let f = a[r][c];
+                    if f != 0.0 {
+                        for k in 0..m + 3 {
+                            a[r][k] -= f * a[c][k];
+                        }
+                    }
+                }
+            }
+        }
+        // K = M⁻¹ G_nu (rows: nuisance), q = G_uu − G_unᵀ K.
+        let kk = |r: usize, col: usize| a[r][m + col];
+        let mut q = [at(0, 0), at(0, 1), at(1, 1)];
+        for (r, &i) in idx.iter().enumerate() {
+            q[0] -= at(i, 0) * kk(r, 0);
+            q[1] -= at(i, 0) * kk(r, 1);
+            q[2] -= at(i, 1) * kk(r, 1);
+        }
+        let w = 1.0 / a[0][m + 2];
+        if !(w > floor) {
+            return (q, [0.0; 2], 0.0);
+        }
+        // The mean speed as a linear function of u: s₀(u) + u·Ā − β(u)·(C̄, S̄).
+        let (cm, sm) = (self.cs_sum[0] / n, self.cs_sum[1] / n);
+        let (b1, b2) = (m - 2, m - 1);
+        let v0 = mean_a[0] - kk(0, 0) + kk(b1, 0) * cm + kk(b2, 0) * sm;
+        let v1 = mean_a[1] - kk(0, 1) + kk(b1, 1) * cm + kk(b2, 1) * sm;
+        (q, [w * v0, w * v1], w)
+    }
+
     /// Close the open segment (at its length, or at a gap in the data).
     fn close(&mut self) {
         let (q, v, w2) = self.open_parts();
@@ -628,6 +736,10 @@ impl Kinematic {
         self.g = [0.0; 6];
         self.g_sum = [0.0; 3];
         self.a_sum = [0.0; 2];
+        self.psi = 0.0;
+        self.cs = [0.0; 2];
+        self.cs_sum = [0.0; 2];
+        self.x = [0.0; 21];
     }
 
     /// Forward angle, its variance (rad²) and the sign's vote (the fitted

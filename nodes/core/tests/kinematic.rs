@@ -200,7 +200,9 @@ fn the_bias_term_keeps_sensor_biases_from_fitting_as_a_speed() {
     // a_lat = c and ω_z = ω₀ fit a_lat = s·ω_z with s = c/ω₀ (here 0.15/0.004
     // ≈ 37 m/s) and a confident sign; with each segment's own lateral bias the
     // constant is absorbed and there is no sign to give.
-    let kin = |bias| ClassicalConfig { method: ClassicalMethod::Kinematic, kinematic_bias: bias, ..ClassicalConfig::default() };
+    // The levelling-error term (`kinematic_tilt_ridge_s`) absorbs a constant
+    // lateral force too; it is off here so that the bias term alone is tested.
+    let kin = |bias| ClassicalConfig { method: ClassicalMethod::Kinematic, kinematic_bias: bias, kinematic_tilt_ridge_s: 0.0, ..ClassicalConfig::default() };
     let mut without = 0;
     for (i, psi) in [-120.0, 0.0, 75.0].into_iter().enumerate() {
         for (lat_bias, yaw_bias) in [(0.15, 0.004), (-0.15, 0.004)] {
@@ -248,4 +250,45 @@ fn braking_through_a_first_one_sided_turn_gives_no_estimate_from_the_turns_alone
         let alone = both(0.0);
         assert!(alone.is_some_and(|e| angle_diff_deg(e, psi).abs() > 45.0), "ψ = {psi}°: the turn statistics alone gave {alone:?}: the drive does not exercise their bias");
     }
+}
+
+/// A leveller that started while the car accelerated or turned leaves a
+/// horizontal force g·tilt in the levelled samples that is constant in the
+/// ground's frame: in the box's it turns by −yaw as the car turns. Added to
+/// the first 10 s of the accelerating curves above (1.2 m/s², about 7° of
+/// tilt, what a start in a bend leaves), it pulls the plain fit 4–10° off.
+/// With the levelling error fitted per segment
+/// (`kinematic_tilt_ridge_s`) and a weak ridge it is eliminated; the
+/// shipped ridge (0.5 s, chosen on the real drives, where a weaker one lets
+/// a car pulling away from a stop fit as a tilt) keeps only part of the
+/// gain here, and must not be worse than no term at all.
+#[test]
+fn the_kinematic_fit_eliminates_a_levelling_error_fixed_in_the_ground_frame() {
+    let with_leak = |psi: f64, seed: u64, dir_deg: f64| {
+        let mut drive = accelerating_curves_for(psi, seed, 200);
+        let mut yaw = dir_deg.to_radians();
+        for s in &mut drive {
+            yaw += s[5] as f64 * 0.05;
+            // The force, fixed in the ground's frame, as seen in the box's.
+            let (sy, cy) = yaw.sin_cos();
+            s[0] += (1.2 * cy) as f32;
+            s[1] -= (1.2 * sy) as f32;
+        }
+        drive
+    };
+    let kin = |ridge_s| ClassicalConfig { method: ClassicalMethod::Kinematic, kinematic_tilt_ridge_s: ridge_s, ..ClassicalConfig::default() };
+    let shipped = ClassicalConfig::default().kinematic_tilt_ridge_s;
+    assert_eq!(shipped, 0.5);
+    let (mut worst_weak, mut worst_off) = (0f64, 0f64);
+    for (i, (psi, dir)) in [(-150.0, 0.0), (-60.0, 90.0), (0.0, 200.0), (45.0, 300.0), (120.0, 45.0), (180.0, 135.0)].into_iter().enumerate() {
+        let drive = with_leak(psi, i as u64, dir);
+        let err = |ridge_s| run(kin(ridge_s), &drive).map_or(180.0, |e| angle_diff_deg(e, psi).abs());
+        let (weak, on, off) = (err(1e-5), err(shipped), err(0.0));
+        eprintln!("ψ = {psi}°, force towards {dir}°: error {weak:.2}° with a weak ridge, {on:.2}° with the shipped one, {off:.2}° without the term");
+        assert!(on <= off + 0.05, "ψ = {psi}°: the shipped ridge {on:.2}° against {off:.2}° without the term");
+        worst_weak = worst_weak.max(weak);
+        worst_off = worst_off.max(off);
+    }
+    assert!(worst_weak < 3.0, "with the levelling error fitted, worst error {worst_weak:.2}°");
+    assert!(worst_off > 6.0, "without it the worst error is only {worst_off:.2}°: the test does not exercise the term");
 }
