@@ -15,7 +15,9 @@
 //!   classical estimator) and `Smoother` alone, over the drive's levelled
 //!   20 Hz stream computed beforehand. Throughput is in 0.5 s steps, so
 //!   1 / (elements/s) is the time per step. `…_no_bias_learner`: the same
-//!   with the yaw-rate bias learner off (`motion.yaw_bias_*_s = 0`).
+//!   with the yaw-rate bias learner off (`motion.yaw_bias_*_s = 0`);
+//!   `…_no_levelling_error_fit`: with the kinematic fit's levelling-error
+//!   force off (`classical.kinematic_tilt_ridge_s = 0`).
 //!
 //! Run: `cargo bench -p mountnet-core --bench estimate`.
 
@@ -115,6 +117,10 @@ fn bench(c: &mut Criterion) {
     let mut no_bias = cfg.clone();
     (no_bias.motion.yaw_bias_memory_s, no_bias.motion.yaw_bias_mode_s) = (0.0, 0.0);
     g.bench_function("kitti_0047_no_bias_learner", |b| b.iter(|| run_infer_smoother(&no_bias, &level, &mut raw, &mut out)));
+    // The same without the kinematic fit's levelling-error force (stop 21).
+    let mut no_tilt = cfg.clone();
+    no_tilt.classical.kinematic_tilt_ridge_s = 0.0;
+    g.bench_function("kitti_0047_no_levelling_error_fit", |b| b.iter(|| run_infer_smoother(&no_tilt, &level, &mut raw, &mut out)));
     g.finish();
 }
 
