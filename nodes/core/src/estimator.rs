@@ -511,6 +511,14 @@ impl Stats {
 /// accelerometer bias (or levelling error) and a yaw-rate bias then no
 /// longer fit as a speed (c = s·ω₀), and only the yaw rate's variation
 /// within a segment informs the speed and its sign.
+///
+/// With [`ClassicalConfig::kinematic_tilt_ridge_s`] each segment also has a
+/// levelling error's force b, constant in the ground's frame: in the box's
+/// it is R(−Ψ)·b, Ψ the yaw turned since the segment began. Written in u's
+/// own axes (b = β₁·u + β₂·l) it adds β₁·(sin Ψ + C·ω_z) + β₂·(−cos Ψ + S·ω_z)
+/// to r, with C = ∫cos Ψ and S = ∫sin Ψ: regressors that do not depend on
+/// u, so β is eliminated with s₀ and c (a ridge on β keeps the block well
+/// conditioned where Ψ stays small and β₂ is c).
 #[derive(Clone, Debug, Default)]
 struct Kinematic {
     /// Closed segments: Σ of the 2×2 forms (xx, xy, yy), the sign statistic
