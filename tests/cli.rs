@@ -377,8 +377,6 @@ fn eval_writes_table_json_and_plots() {
     std::fs::remove_dir_all(&d3).ok();
 }
 
-/// `mountnet eval` over the two recordings, one rotation, seed 7, into `dir`,
-/// with `extra` arguments.
 /// An eval with `extra` fails with an error (no panic) that says each of `says`.
 fn assert_eval_refuses(dir: &std::path::Path, extra: &[&str], says: &[&str]) {
     let out = eval_recordings(dir, extra);
@@ -391,6 +389,8 @@ fn eval_json(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap()
 }
 
+/// `mountnet eval` over the two recordings, one rotation, seed 7, into `dir`,
+/// with `extra` arguments.
 fn eval_recordings(dir: &std::path::Path, extra: &[&str]) -> std::process::Output {
     let data = root().join("recordings");
     let mut args = vec!["eval", "--data", data.to_str().unwrap(), "--rotations", "1", "--seed", "7", "--no-plots", "--out", dir.to_str().unwrap()];

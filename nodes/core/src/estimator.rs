@@ -530,7 +530,8 @@ struct Kinematic {
     w2: f64,
     n: f64,
     /// The open segment: A, samples, Σ g gᵀ (00, 01, 02, 11, 12, 22), Σ g
-    /// (the sums against the bias's constant −1), Σ A.
+    /// (the sums against the bias's constant −1), Σ A. Without the
+    /// levelling-error term only: with it, `x` holds these sums.
     a: [f64; 2],
     len: usize,
     g: [f64; 6],
@@ -591,15 +592,9 @@ impl Kinematic {
         self.a[0] += ax * Self::DT;
         self.a[1] += ay * Self::DT;
         let g = [ay - wz * self.a[0], -ax - wz * self.a[1], -wz];
-        let o = [g[0] * g[0], g[0] * g[1], g[0] * g[2], g[1] * g[1], g[1] * g[2], g[2] * g[2]];
-        for (s, v) in self.g.iter_mut().zip(o) {
-            *s += v;
-        }
-        for (s, v) in self.g_sum.iter_mut().zip(g) {
-            *s += v;
-        }
         self.a_sum[0] += self.a[0];
         self.a_sum[1] += self.a[1];
+        // One set of sums: the levelling-error term's Σ x xᵀ holds those of g.
         if params.tilt_ridge > 0.0 {
             self.psi += wz * Self::DT;
             let (sp, cp) = self.psi.sin_cos();
@@ -614,6 +609,14 @@ impl Kinematic {
                     self.x[k] += x[i] * x[j];
                     k += 1;
                 }
+            }
+        } else {
+            let o = [g[0] * g[0], g[0] * g[1], g[0] * g[2], g[1] * g[1], g[1] * g[2], g[2] * g[2]];
+            for (s, v) in self.g.iter_mut().zip(o) {
+                *s += v;
+            }
+            for (s, v) in self.g_sum.iter_mut().zip(g) {
+                *s += v;
             }
         }
         self.len += 1;
