@@ -294,7 +294,7 @@ impl Default for ClassicalConfig {
             kinematic_bias: true,
             kinematic_min_s: 5.0,
             kinematic_min_yaw_std_rad_s: 0.003,
-            kinematic_tilt_ridge_s: 0.5,
+            kinematic_tilt_ridge_s: 0.15,
             lowpass_s: 0.5,
             min_turning_s: 8.0,
             turns_alone_min_turning_s: 15.0,

@@ -51,6 +51,16 @@ pub struct LevelConfig {
     /// specific force is not used (the unit was re-mounted or tilted while it
     /// was off), degrees.
     pub warm_start_max_deg: f64,
+    /// Weight of the turn axis in the up estimate: seconds of accelerometer
+    /// averaging that one second of turning at 1 rad/s counts for (the
+    /// weight of a sample goes as its yaw rate squared; 0 = off). A car turns
+    /// about its up axis, so while it turns the angular rate's direction
+    /// measures up, and the car's own acceleration, which pulls the mean
+    /// specific force off up for the first minute of a drive that starts
+    /// moving, does not disturb it. A horizontal gyro bias tilts a left turn's
+    /// axis one way and a right turn's the other (see the README, "The turn
+    /// axis in the levelling").
+    pub turn_axis_weight_s: f64,
 }
 
 /// [`LevelConfig::still_bias_memory_s`]: the most the angular rate may vary
@@ -93,7 +103,7 @@ impl LevelConfig {
         if !(self.tau_s.is_finite() && self.tau_s > 0.0) {
             return Err(format!("preprocess.level.tau_s = {}: must be a number above 0", self.tau_s));
         }
-        for (key, v) in [("max_bias_rad_s", self.max_bias_rad_s), ("restart_gap_s", self.restart_gap_s), ("bias_memory_s", self.bias_memory_s), ("still_bias_memory_s", self.still_bias_memory_s), ("warm_start_s", self.warm_start_s)] {
+        for (key, v) in [("max_bias_rad_s", self.max_bias_rad_s), ("restart_gap_s", self.restart_gap_s), ("bias_memory_s", self.bias_memory_s), ("still_bias_memory_s", self.still_bias_memory_s), ("warm_start_s", self.warm_start_s), ("turn_axis_weight_s", self.turn_axis_weight_s)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("preprocess.level.{key} = {v}: must be a number, 0 or more"));
             }
@@ -107,7 +117,7 @@ impl LevelConfig {
 
 impl Default for LevelConfig {
     fn default() -> Self {
-        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05, restart_gap_s: 5.0, bias_memory_s: 0.0, still_bias_memory_s: 5.0, warm_start_s: 3.0, warm_start_max_deg: 15.0 }
+        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05, restart_gap_s: 5.0, bias_memory_s: 0.0, still_bias_memory_s: 5.0, warm_start_s: 3.0, warm_start_max_deg: 15.0, turn_axis_weight_s: 10.0 }
     }
 }
 
@@ -257,6 +267,9 @@ pub struct Leveler {
     bias: Vector3<f64>,
     g_mag: f64,
     elapsed: f64,
+    /// Seconds of accelerometer averaging the turns have counted for since
+    /// the start ([`LevelConfig::turn_axis_weight_s`]).
+    turn_s: f64,
     initialised: bool,
     stillness: Stillness,
     warm: WarmStart,
@@ -271,7 +284,7 @@ pub const LEVEL_STATE_MIN_S: f64 = 30.0;
 impl Leveler {
     /// A leveller that initialises on its first sample.
     pub fn new(cfg: LevelConfig) -> Self {
-        Leveler { cfg, up: Vector3::z(), bias: Vector3::zeros(), g_mag: 9.80665, elapsed: 0.0, initialised: false, stillness: Stillness::default(), warm: WarmStart::Cold }
+        Leveler { cfg, up: Vector3::z(), bias: Vector3::zeros(), g_mag: 9.80665, elapsed: 0.0, turn_s: 0.0, initialised: false, stillness: Stillness::default(), warm: WarmStart::Cold }
     }
 
     /// The current up direction (unit) in the sensor frame.
@@ -325,6 +338,7 @@ impl Leveler {
     /// re-mounted while nothing was logged (the gyro cannot have seen it).
     pub fn restart(&mut self) {
         self.elapsed = 0.0;
+        self.turn_s = 0.0;
     }
 
     /// Update with one sample taken `dt` seconds after the previous one
@@ -355,10 +369,24 @@ impl Leveler {
             }
         } else if dt > 0.0 && an > 1e-6 {
             let m = a / an;
-            let kp = 1.0 / (self.elapsed + 1.0).min(self.cfg.tau_s);
+            // The accelerometer's weight so far (seconds, at most `tau_s`)
+            // plus the turns' (forgotten with the same time constant).
+            let d = (self.elapsed + 1.0).min(self.cfg.tau_s) + self.turn_s;
+            let kp = 1.0 / d;
             let ki = 1.0 / (4.0 * self.cfg.tau_s * self.cfg.tau_s);
             let e = m.cross(&self.up);
-            let w_eff = w - self.bias + e * kp;
+            let mut w_eff = w - self.bias + e * kp;
+            if self.cfg.turn_axis_weight_s > 0.0 {
+                // The turn axis, on up's side, pulls up with the weight of
+                // its yaw rate squared against the accelerometer's 1 per second.
+                let wb = w - self.bias;
+                let yaw_rate = wb.dot(&self.up);
+                let weight = self.cfg.turn_axis_weight_s * yaw_rate * yaw_rate;
+                if let Some(axis) = (wb * yaw_rate.signum()).try_normalize(1e-9) {
+                    w_eff += axis.cross(&self.up) * (weight / (d + weight * dt));
+                    self.turn_s += weight * dt - self.turn_s * (dt / self.cfg.tau_s).min(1.0);
+                }
+            }
             let up = self.up + self.up.cross(&w_eff) * dt;
             self.up = up.normalize();
             self.bias -= e * (ki * dt);
@@ -443,6 +471,52 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_turn_axis_keeps_a_turning_braking_start_level() {
+        // A unit tilted 4° sets off braking at 1.5 m/s² through a 0.4 rad/s
+        // left turn at 8 m/s (3.2 m/s² to the left), then drives 10 s
+        // straight at a steady speed. In the car's frame the braking and the
+        // turn's force are constant, so the mean specific force leans 20° off
+        // up for the whole turn; the angular rate points along up throughout.
+        let up = Rotation3::from_euler_angles(0.0, 4f64.to_radians(), 0.0) * Vector3::z();
+        let fwd = (Vector3::x() - up * up.x).normalize();
+        let left = up.cross(&fwd);
+        // (Perfectly steady signals would pass for standing still, and the
+        // still learner would take the turn rate for a bias: it is off.)
+        let run = |turn_axis_weight_s: f64| {
+            let mut lv = Leveler::new(LevelConfig { turn_axis_weight_s, still_bias_memory_s: 0.0, ..LevelConfig::default() });
+            let mut worst_after_turn = 0.0f64;
+            for i in 0..400 {
+                let (a, w) = if i < 200 { (up * 9.8 - fwd * 1.5 + left * 3.2, up * 0.4) } else { (up * 9.8, Vector3::zeros()) };
+                lv.update(a.into(), w.into(), 0.05);
+                if i >= 200 {
+                    worst_after_turn = worst_after_turn.max(lv.up().angle(&up).to_degrees());
+                }
+            }
+            worst_after_turn
+        };
+        let (off, shipped) = (run(0.0), run(LevelConfig::default().turn_axis_weight_s));
+        eprintln!("worst tilt after the turn: {off:.2}° without the turn axis, {shipped:.2}° with it");
+        assert!(off > 8.0, "without the turn axis the tilt is only {off:.2}°: the test does not exercise it");
+        assert!(shipped < 0.5 * off, "the turn axis leaves {shipped:.2}° (against {off:.2}° without)");
+        assert!(run(1000.0) < 1.0, "a turn axis that outweighs the accelerometer levels to the turn's axis");
+        // A horizontal gyro bias tilts a left turn's axis one way and a right
+        // turn's the other: alternating turns add no tilt of their own to the
+        // one the bias leaves in the gyro propagation.
+        let alternating = |turn_axis_weight_s: f64| {
+            let mut lv = Leveler::new(LevelConfig { turn_axis_weight_s, still_bias_memory_s: 0.0, ..LevelConfig::default() });
+            for i in 0..2400 {
+                let yaw_rate = if (i / 100) % 2 == 0 { 0.4 } else { -0.4 };
+                lv.update([0.0, 0.0, 9.8], [0.004, 0.0, yaw_rate], 0.05);
+            }
+            lv.up().angle(&Vector3::z()).to_degrees()
+        };
+        let (tilt_off, tilt_on) = (alternating(0.0), alternating(LevelConfig::default().turn_axis_weight_s));
+        eprintln!("alternating turns, horizontal bias 0.004 rad/s: tilt {tilt_off:.3}° without the turn axis, {tilt_on:.3}° with it");
+        assert!(tilt_on < tilt_off + 0.2, "alternating turns tilt the frame {tilt_on:.2}° with the turn axis, {tilt_off:.2}° without");
+        assert!(LevelConfig { turn_axis_weight_s: -1.0, ..LevelConfig::default() }.check().unwrap_err().starts_with("preprocess.level.turn_axis_weight_s = -1"));
     }
 
     #[test]
