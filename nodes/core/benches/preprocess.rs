@@ -10,6 +10,9 @@
 //!   that the preprocessor would treat as a gap or across a non-finite or
 //!   backwards sample — those are copied through as they are).
 //!
+//! - `preprocess/kitti_0047_100hz_no_turn_axis`: the first with the
+//!   levelling's turn axis off (`turn_axis_weight_s = 0`), for its cost.
+//!
 //! Throughput is in input samples (elements/s = raw samples/s). The output
 //! Vec is reserved once and cleared every iteration, so the measured hot path
 //! does not allocate (the fresh `Preprocessor` per iteration lives on the
@@ -65,7 +68,11 @@ fn upsample_linear(input: &[ImuSample], factor: u32, max_gap_ns: u64) -> Vec<Imu
 }
 
 fn run(samples: &[ImuSample], out: &mut Vec<LevelSample>) -> usize {
-    let mut p = Preprocessor::new(PreprocessConfig::default());
+    run_with(PreprocessConfig::default(), samples, out)
+}
+
+fn run_with(cfg: PreprocessConfig, samples: &[ImuSample], out: &mut Vec<LevelSample>) -> usize {
+    let mut p = Preprocessor::new(cfg);
     out.clear();
     for s in samples {
         p.push(black_box(s), out);
@@ -95,6 +102,9 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("preprocess");
     g.throughput(Throughput::Elements(s100.len() as u64));
     g.bench_function("kitti_0047_100hz", |b| b.iter(|| run(&s100, &mut out)));
+    let mut no_turn_axis = PreprocessConfig::default();
+    no_turn_axis.level.turn_axis_weight_s = 0.0;
+    g.bench_function("kitti_0047_100hz_no_turn_axis", |b| b.iter(|| run_with(no_turn_axis, &s100, &mut out)));
     g.throughput(Throughput::Elements(s500.len() as u64));
     g.bench_function("kitti_0047_500hz", |b| b.iter(|| run(&s500, &mut out)));
     g.finish();

@@ -259,9 +259,10 @@ fn braking_through_a_first_one_sided_turn_gives_no_estimate_from_the_turns_alone
 /// tilt, what a start in a bend leaves), it pulls the plain fit 4–10° off.
 /// With the levelling error fitted per segment
 /// (`kinematic_tilt_ridge_s`) and a weak ridge it is eliminated; the
-/// shipped ridge (0.5 s, chosen on the real drives, where a weaker one lets
-/// a car pulling away from a stop fit as a tilt) keeps only part of the
-/// gain here, and must not be worse than no term at all.
+/// shipped ridge (0.15 s, chosen on the real drives with stop 22's turn axis
+/// in the levelling; at stop 21, without it, 0.5 s, where a weaker one let a
+/// car pulling away from a stop fit as a tilt) keeps only part of the gain
+/// here, and must not be worse than no term at all.
 #[test]
 fn the_kinematic_fit_eliminates_a_levelling_error_fixed_in_the_ground_frame() {
     let with_leak = |psi: f64, seed: u64, dir_deg: f64| {
@@ -278,7 +279,7 @@ fn the_kinematic_fit_eliminates_a_levelling_error_fixed_in_the_ground_frame() {
     };
     let kin = |ridge_s| ClassicalConfig { method: ClassicalMethod::Kinematic, kinematic_tilt_ridge_s: ridge_s, ..ClassicalConfig::default() };
     let shipped = ClassicalConfig::default().kinematic_tilt_ridge_s;
-    assert_eq!(shipped, 0.5);
+    assert_eq!(shipped, 0.15);
     let (mut worst_weak, mut worst_off) = (0f64, 0f64);
     for (i, (psi, dir)) in [(-150.0, 0.0), (-60.0, 90.0), (0.0, 200.0), (45.0, 300.0), (120.0, 45.0), (180.0, 135.0)].into_iter().enumerate() {
         let drive = with_leak(psi, i as u64, dir);
