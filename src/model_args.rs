@@ -39,7 +39,7 @@ pub struct ModelArgs {
     /// Default model: hand over to the classical estimator once it has an estimate (the network's evidence only before; default true; `mountnet.classical_handover`).
     #[arg(long, value_name = "BOOL", action = clap::ArgAction::Set)]
     pub classical_handover: Option<bool>,
-    /// Default model: the least classical confidence for the handover (0–1; default 0.5; `mountnet.handover_min_confidence`); before it a weak classical estimate is blended into the network's evidence.
+    /// Default model: the least classical confidence for the handover (0–1; default 0.15; `mountnet.handover_min_confidence`); before it a weak classical estimate is blended into the network's evidence.
     #[arg(long, value_name = "C", allow_negative_numbers = true)]
     pub handover_min_confidence: Option<f64>,
     /// Fusion smoother: evidence for the forward sign needed before the first estimate.

@@ -235,8 +235,8 @@ impl Default for MountnetConfig {
 
 impl MountnetConfig {
     /// The defaults: classical weight 2, the handover on, at a classical
-    /// confidence of 0.5.
-    pub const DEFAULT: MountnetConfig = MountnetConfig { classical_weight: 2.0, classical_handover: true, handover_min_confidence: 0.5 };
+    /// confidence of 0.15 (0.5 before stop 22's turn axis in the levelling).
+    pub const DEFAULT: MountnetConfig = MountnetConfig { classical_weight: 2.0, classical_handover: true, handover_min_confidence: 0.15 };
 
     /// What is wrong with `w` as a classical weight, if anything.
     pub fn weight_problem(w: f64) -> Option<&'static str> {

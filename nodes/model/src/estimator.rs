@@ -168,7 +168,9 @@ impl MountnetEstimator {
     /// classical estimate is blended into the network's evidence as without
     /// the handover: the network is better than a weak classical estimate in
     /// the first seconds (train / val smoothed MAE 1.87 / 2.03° with `c` = 0,
-    /// 1.75 / 2.00° with 0.5).
+    /// 1.75 / 2.00° with 0.5, at stop 14). Since stop 22's turn axis in the
+    /// levelling the early classical estimates are better, and the default is
+    /// 0.15 (1.35 / 1.10° against 1.46 / 1.69° with 0.5 and 1.36 / 1.10° with 0).
     pub fn with_handover_min_confidence(mut self, c: f64) -> Self {
         self.handover_min_confidence = c;
         self
