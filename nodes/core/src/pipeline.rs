@@ -367,9 +367,11 @@ impl InferStage {
         self.remounts
     }
 
-    /// Forget the learned alignment.
+    /// Forget the learned alignment, and the samples in the current window
+    /// (the old mounting's): the next window holds only samples from now on.
     pub fn reset(&mut self) {
         self.estimator.reset();
+        self.windower.restart();
     }
 }
 
@@ -377,7 +379,7 @@ impl Stage for InferStage {
     type In = LevelSample;
     type Out = RawYaw;
     fn reset_alignment(&mut self) {
-        self.estimator.reset();
+        self.reset();
     }
 
     fn summary(&self) -> Option<String> {
@@ -522,6 +524,43 @@ impl Pipeline {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::estimator::Evidence;
+
+    /// Records the oldest and newest sample (acc x carries the sample's
+    /// number) of every window it is given, and how many were fresh.
+    struct Recorder(std::sync::Arc<std::sync::Mutex<Vec<(f32, f32, usize)>>>);
+
+    impl Estimator for Recorder {
+        fn name(&self) -> &'static str {
+            "recorder"
+        }
+        fn update(&mut self, w: &Window, _moving: bool) -> Evidence {
+            self.0.lock().unwrap().push((w.data[0][0], w.data[crate::window::WINDOW_LEN - 1][0], w.new_samples));
+            Evidence::default()
+        }
+        fn reset(&mut self) {}
+    }
+
+    #[test]
+    fn a_reset_keeps_the_old_mountings_samples_from_the_estimator() {
+        // Samples 0..300 of one segment, a reset before sample 153: every
+        // window after the reset holds samples from 153 on only. (Without
+        // the windower's restart the first one after it was 60..=159.)
+        let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let mut stage = InferStage::new(Box::new(Recorder(seen.clone())), MotionConfig { yaw_bias_memory_s: 0.0, yaw_bias_mode_s: 0.0, ..MotionConfig::default() });
+        let mut out = Vec::new();
+        for i in 0..300u64 {
+            if i == 153 {
+                Stage::reset_alignment(&mut stage);
+                seen.lock().unwrap().clear();
+            }
+            stage.push(&LevelSample { t_ns: i * 50_000_000, seq: i, acc: [i as f32, 0.0, 0.0], ..LevelSample::default() }, &mut out);
+        }
+        let seen = seen.lock().unwrap();
+        assert!(!seen.is_empty());
+        assert_eq!(seen[0], (153.0, 252.0, crate::window::WINDOW_LEN), "the first window after the reset");
+        assert!(seen.iter().all(|&(oldest, _, _)| oldest >= 153.0), "{seen:?}");
+    }
 
     #[test]
     fn remounts_say_how_many_and_when_the_last_was() {

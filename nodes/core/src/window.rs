@@ -75,6 +75,14 @@ impl Windower {
         Self::default()
     }
 
+    /// Forget the samples so far: the next full window holds only samples
+    /// pushed after this call (5 s of them), as at the start of a segment.
+    /// Used by a reset of the alignment, after which the samples of the old
+    /// mounting must not reach the estimator as fresh ones.
+    pub fn restart(&mut self) {
+        self.segment = None;
+    }
+
     /// The latest full window.
     pub fn window(&self) -> &Window {
         &self.window
@@ -421,6 +429,37 @@ impl YawRateBias {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn a_restart_keeps_the_samples_before_it_out_of_the_next_window() {
+        let sample = |i: u64| LevelSample { t_ns: i * 50_000_000, seq: i, acc: [i as f32, 0.0, 0.0], ..LevelSample::default() };
+        let mut w = Windower::new();
+        let mut i = 0;
+        while i < 150 {
+            w.push(&sample(i));
+            i += 1;
+        }
+        assert_eq!(w.window().new_samples, STEP_LEN);
+        // Restart 3 samples after a step: the next 97 pushes give no full window.
+        for _ in 0..3 {
+            w.push(&sample(i));
+            i += 1;
+        }
+        w.restart();
+        let restarted_at = i;
+        let mut full = None;
+        while full.is_none() {
+            if w.push(&sample(i)) == Some(Step::Full) {
+                full = Some(i);
+            }
+            i += 1;
+        }
+        assert_eq!(full, Some(restarted_at + WINDOW_LEN as u64 - 1), "the first full window needs 5 s of samples after the restart");
+        let win = w.window();
+        assert_eq!(win.new_samples, WINDOW_LEN);
+        assert_eq!(win.data[0][0], restarted_at as f32, "the oldest sample is the first one after the restart");
+    }
+
     use super::*;
 
     /// A window of 5 s: a slow forward acceleration (0.1 Hz) plus a 5 Hz

@@ -674,8 +674,9 @@ fn restarted_statistics_detect_the_remount_sooner() {
 /// `mountnet eval --reset-at-change`: a change run that resets the alignment
 /// at the change (the user's reset command after re-mounting) forgets the old
 /// mounting at once. On the same drive and re-mount as above, the smoothed
-/// estimate says nothing right after the reset, and it is back within 8° of
-/// the new mounting sooner than re-mount detection gets it there.
+/// estimate says nothing right after the reset, its first estimate is about
+/// the new mounting, and it is back within 8° of the new mounting sooner
+/// than re-mount detection gets it there.
 #[test]
 fn a_reset_at_the_change_forgets_the_old_mounting_at_once() {
     use mountnet_core::eval::{run_drive, summarise_change, time_to_stay_under, Change};
@@ -686,14 +687,14 @@ fn a_reset_at_the_change_forgets_the_old_mounting_at_once() {
     };
     let run = |reset: bool| run_with(&PipelineConfig::default(), reset);
     let (detected, reset) = (run(false), run(true));
-    // After the reset the kinematic fit waits for 5 s of samples
-    // (`kinematic_min_s`); with the former 1 s it speaks sooner.
-    let mut one_second = PipelineConfig::default();
-    one_second.classical.kinematic_min_s = 1.0;
-    let first_estimate = |r: &mountnet_core::eval::Run| r.steps.iter().find(|s| s.t_s >= 230.0 && s.yaw_deg.is_some()).map(|s| s.t_s - 230.0);
-    let (first_5s, first_1s) = (first_estimate(&reset).expect("an estimate"), first_estimate(&run_with(&one_second, true)).expect("an estimate"));
-    eprintln!("first estimate after the reset: {first_5s:.1} s (kinematic_min_s 5), {first_1s:.1} s (1)");
-    assert!(first_5s >= 4.5 && first_1s < 4.5, "first estimate after the reset: {first_5s:.1} s with 5 s, {first_1s:.1} s with 1 s");
+    // After the reset the window holds only samples from the reset on (the
+    // old mounting's are forgotten with the alignment), so the first
+    // estimate comes once 5 s of them fill a window, and it is about the new
+    // mounting: the old one is 70° away.
+    let first = reset.steps.iter().find(|s| s.t_s >= 230.0 && s.yaw_deg.is_some()).copied().expect("an estimate after the reset");
+    eprintln!("first estimate after the reset: {:.1} s, {:?}° off", first.t_s - 230.0, first.err());
+    assert!(first.t_s - 230.0 >= 4.5, "first estimate {:.1} s after the reset: before a window of new samples", first.t_s - 230.0);
+    assert!(first.err().is_some_and(|e| e < 20.0), "first estimate after the reset {:?}° off: the old mounting's samples reached it", first.err());
     let after = |r: &mountnet_core::eval::Run| r.steps.iter().filter(|s| s.t_s >= 230.0).copied().collect::<Vec<_>>();
     let (after_detected, after_reset) = (after(&detected), after(&reset));
     // Before the change the two runs are the same.
