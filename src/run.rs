@@ -144,7 +144,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     }
     let stale = cleanup_dead_nodes();
     if stale > 0 {
-        eprintln!("[run] removed the resources of {stale} crashed iceoryx2 node(s)");
+        eprintln!("[run] removed the resources of {stale} crashed iceoryx2 node(s) and half-created service(s)");
     }
     let node = open_node("launcher")?;
     let estimates = BusSubscriber::<YawEstimate>::new(&node, YAW_ESTIMATE)?;

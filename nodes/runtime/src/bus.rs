@@ -53,8 +53,10 @@ fn quiet() {
     set_log_level(LogLevel::Error);
 }
 
-/// Remove the shared-memory and socket files of nodes whose process died.
-/// Returns how many dead nodes were cleaned up.
+/// Remove the shared-memory and socket files of nodes whose process died,
+/// and the services that a crash left half-created
+/// ([`cleanup_orphaned_services`]). Returns how many nodes and services
+/// were cleaned up.
 pub fn cleanup_dead_nodes() -> usize {
     quiet();
     let mut dead = Vec::new();
@@ -68,7 +70,41 @@ pub fn cleanup_dead_nodes() -> usize {
     for d in dead {
         let _ = d.try_remove_stale_resources();
     }
-    n
+    n + cleanup_orphaned_services(ORPHAN_MIN_AGE).len()
+}
+
+/// A service's static config without a dynamic one must be at least this
+/// old to count as orphaned (iceoryx2's creation timeout is 0.5 s; a
+/// service being created right now is younger).
+pub const ORPHAN_MIN_AGE: Duration = Duration::from_secs(2);
+
+/// Remove the services whose creation a crash cut short: a static config
+/// file with no dynamic config behind it, older than `min_age`. iceoryx2
+/// 0.10 leaves these behind when a process dies between the two (its issue
+/// #1584), and every later open of the service then waits out the creation
+/// timeout and fails with `HangsInCreation`. Returns the names of the
+/// services removed.
+pub fn cleanup_orphaned_services(min_age: Duration) -> Vec<String> {
+    quiet();
+    let config = Config::global_config();
+    let mut orphans = Vec::new();
+    let _ = ipc::Service::list(config, |s| {
+        if s.dynamic_details.is_none() {
+            orphans.push((s.static_details.name().as_str().to_string(), s.static_details.service_hash().as_str().to_string()));
+        }
+        CallbackProgression::Continue
+    });
+    let g = &config.global;
+    let dir = std::path::PathBuf::from(g.service_dir().as_str());
+    let mut removed = Vec::new();
+    for (name, hash) in orphans {
+        let file = dir.join(format!("{}{hash}{}", g.prefix.as_str(), g.service.static_config_storage_suffix.as_str()));
+        let old_enough = std::fs::metadata(&file).and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok()).is_some_and(|age| age >= min_age);
+        if old_enough && std::fs::remove_file(&file).is_ok() {
+            removed.push(name);
+        }
+    }
+    removed
 }
 
 fn service_name(topic: &str) -> Result<ServiceName> {

@@ -35,3 +35,36 @@ fn fast_publisher_loses_nothing() {
     publisher.join().unwrap();
     assert_eq!(next, n);
 }
+
+/// A service whose creating process died between its static and its dynamic
+/// config (iceoryx2 0.10 leaves the static one behind) makes every later
+/// open fail with `HangsInCreation`; the start-up cleanup removes it, and
+/// the topic opens again. The orphan is made here by hand: a service is
+/// created, forgotten (so nothing removes its static config) and its
+/// dynamic config deleted.
+#[test]
+fn a_half_created_service_left_by_a_crash_is_removed() {
+    use iceoryx2::prelude::*;
+    use mountnet_runtime::bus::cleanup_orphaned_services;
+    let topic = format!("mountnet/test/orphan/{}", std::process::id());
+    let name = ServiceName::new(&topic).unwrap();
+    // The crashed creator's node, and the node of the process that comes after it.
+    let (creator, node) = (open_node("orphan-creator").unwrap(), open_node("orphan-test").unwrap());
+    let dynamic_files = || -> std::collections::BTreeSet<std::path::PathBuf> {
+        std::fs::read_dir("/dev/shm").map(|d| d.flatten().map(|e| e.path()).filter(|p| p.to_string_lossy().ends_with(".dynamic")).collect()).unwrap_or_default()
+    };
+    let before = dynamic_files();
+    let service = creator.service_builder(&name).publish_subscribe::<u64>().create().unwrap();
+    let created: Vec<_> = dynamic_files().difference(&before).cloned().collect();
+    assert_eq!(created.len(), 1, "the service's dynamic config: {created:?}");
+    std::mem::forget(service);
+    std::mem::forget(creator);
+    std::fs::remove_file(&created[0]).unwrap();
+    let err = node.service_builder(&name).publish_subscribe::<u64>().open_or_create().map(|_| ()).unwrap_err();
+    assert!(format!("{err:?}").contains("HangsInCreation"), "{err:?}");
+    // Younger than the minimum age: kept (it could be being created).
+    assert!(!cleanup_orphaned_services(Duration::from_secs(3600)).contains(&topic));
+    assert!(cleanup_orphaned_services(Duration::ZERO).contains(&topic));
+    let again = node.service_builder(&name).publish_subscribe::<u64>().open_or_create();
+    assert!(again.is_ok(), "{:?}", again.err());
+}
