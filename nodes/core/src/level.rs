@@ -267,8 +267,8 @@ pub struct Leveler {
     bias: Vector3<f64>,
     g_mag: f64,
     elapsed: f64,
-    /// Seconds of accelerometer averaging the turns have counted for since
-    /// the start ([`LevelConfig::turn_axis_weight_s`]).
+    /// Seconds of accelerometer averaging the turns count for
+    /// ([`LevelConfig::turn_axis_weight_s`]), forgotten with `tau_s`.
     turn_s: f64,
     initialised: bool,
     stillness: Stillness,
@@ -384,8 +384,8 @@ impl Leveler {
                 let weight = self.cfg.turn_axis_weight_s * yaw_rate * yaw_rate;
                 if let Some(axis) = (wb * yaw_rate.signum()).try_normalize(1e-9) {
                     w_eff += axis.cross(&self.up) * (weight / (d + weight * dt));
-                    self.turn_s += weight * dt - self.turn_s * (dt / self.cfg.tau_s).min(1.0);
                 }
+                self.turn_s += weight * dt - self.turn_s * (dt / self.cfg.tau_s).min(1.0);
             }
             let up = self.up + self.up.cross(&w_eff) * dt;
             self.up = up.normalize();

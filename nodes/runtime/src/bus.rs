@@ -82,8 +82,10 @@ pub const ORPHAN_MIN_AGE: Duration = Duration::from_secs(2);
 /// file with no dynamic config behind it, older than `min_age`. iceoryx2
 /// 0.10 leaves these behind when a process dies between the two (its issue
 /// #1584), and every later open of the service then waits out the creation
-/// timeout and fails with `HangsInCreation`. Returns the names of the
-/// services removed.
+/// timeout and fails with `HangsInCreation`. (A service whose last user is
+/// removing it right now has lost its dynamic config too, and its static
+/// one goes a moment later anyway.) Returns the names of the services
+/// removed.
 pub fn cleanup_orphaned_services(min_age: Duration) -> Vec<String> {
     quiet();
     let config = Config::global_config();
