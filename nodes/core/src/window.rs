@@ -440,7 +440,8 @@ mod tests {
             i += 1;
         }
         assert_eq!(w.window().new_samples, STEP_LEN);
-        // Restart 3 samples after a step: the next 97 pushes give no full window.
+        // Restart 3 samples after a step: the next full window comes with the
+        // 100th sample after the restart, not 7 samples later.
         for _ in 0..3 {
             w.push(&sample(i));
             i += 1;
