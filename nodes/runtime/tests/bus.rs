@@ -5,8 +5,14 @@ use std::time::Duration;
 use mountnet_core::message::ImuSample;
 use mountnet_runtime::bus::{open_node, BusPublisher, BusSubscriber};
 
+/// The orphan test finds its service's dynamic config as the one file that
+/// appears in /dev/shm while it creates the service: the tests of this file
+/// take turns, so that no other service is created meanwhile.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn fast_publisher_loses_nothing() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let topic = format!("mountnet/test/bus/{}", std::process::id());
     let n = 20_000u64;
     let t2 = topic.clone();
@@ -46,6 +52,7 @@ fn fast_publisher_loses_nothing() {
 fn a_half_created_service_left_by_a_crash_is_removed() {
     use iceoryx2::prelude::*;
     use mountnet_runtime::bus::cleanup_orphaned_services;
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let topic = format!("mountnet/test/orphan/{}", std::process::id());
     let name = ServiceName::new(&topic).unwrap();
     // The crashed creator's node, and the node of the process that comes after it.
