@@ -152,8 +152,9 @@ pub struct ClassicalConfig {
     /// started while the car accelerated or turned holds one for its first
     /// minute). Its two components are eliminated like the start speed,
     /// with a ridge worth this many seconds of samples (0 = off; default
-    /// 0.5): a weaker one lets a car pulling away from a stop fit as a
-    /// tilt (see the README, "The levelling error's force").
+    /// 0.15 since stop 22's turn axis in the levelling, 0.5 before, when a
+    /// weaker one let a car pulling away from a stop fit as a tilt; see the
+    /// README, "The levelling error's force").
     pub kinematic_tilt_ridge_s: f64,
     /// Low-pass the samples that enter the turn, straight-axis and
     /// kinematic statistics with a causal moving average of this length,

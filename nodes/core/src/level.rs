@@ -375,11 +375,11 @@ impl Leveler {
             let kp = 1.0 / d;
             let ki = 1.0 / (4.0 * self.cfg.tau_s * self.cfg.tau_s);
             let e = m.cross(&self.up);
-            let mut w_eff = w - self.bias + e * kp;
+            let wb = w - self.bias;
+            let mut w_eff = wb + e * kp;
             if self.cfg.turn_axis_weight_s > 0.0 {
                 // The turn axis, on up's side, pulls up with the weight of
                 // its yaw rate squared against the accelerometer's 1 per second.
-                let wb = w - self.bias;
                 let yaw_rate = wb.dot(&self.up);
                 let weight = self.cfg.turn_axis_weight_s * yaw_rate * yaw_rate;
                 if let Some(axis) = (wb * yaw_rate.signum()).try_normalize(1e-9) {
