@@ -11,7 +11,6 @@ use mountnet_core::eval::{to_trace, TraceStep};
 use mountnet_core::level::LevelState;
 use mountnet_core::mcap_io::read_drive;
 use mountnet_core::pipeline::{Pipeline, PipelineConfig};
-use mountnet_core::preprocess::PreprocessStats;
 use mountnet_core::window::WINDOW_LEN;
 use mountnet_core::message::EstimateLine;
 
@@ -51,25 +50,6 @@ pub fn load_drive(path: &Path, csv: &CsvArgs) -> anyhow::Result<Drive> {
     Ok(drive)
 }
 
-/// Describe what the preprocessor dropped.
-pub fn describe_drops(s: &PreprocessStats) -> String {
-    let mut parts = vec![
-        format!("{} non-finite", s.dropped_nonfinite),
-        format!("{} implausible (> 8 g or > 20 rad/s)", s.dropped_outlier),
-        format!("{} repeated or backwards timestamps", s.dropped_time),
-    ];
-    if s.seq_missing > 0 {
-        parts.push(format!("{} missing sequence numbers", s.seq_missing));
-    }
-    let gaps = format!(
-        "{} gap{} over 0.2 s (longest {:.2} s, not interpolated)",
-        s.gaps,
-        if s.gaps == 1 { "" } else { "s" },
-        s.max_gap_ns as f64 * 1e-9
-    );
-    format!("dropped {} of {} samples: {}; {}", s.received - s.accepted, s.received, parts.join(", "), gaps)
-}
-
 /// Time after which the estimate stays within `tol` degrees of its final value.
 fn settle_time(steps: &[TraceStep], tol: f64) -> Option<f64> {
     let fin = steps.last()?.yaw_deg?;
@@ -101,7 +81,6 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
     let t0 = drive.samples.first().map(|s| s.t_ns).unwrap_or(0);
     let truth = drive.meta.base_mount_deg().map(|b| wrap_deg(b + a.rotate_deg.unwrap_or(0.0)));
     let steps = to_trace(&est, t0, |_| truth.unwrap_or(f64::NAN));
-    let stats = *pipeline.stats();
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     if a.json {
@@ -113,7 +92,7 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
         if a.level_state.is_some() {
             eprintln!("{}", pipeline.warm_start_outcome());
         }
-        eprintln!("{}", describe_drops(&stats));
+        eprintln!("{}", pipeline.input_summary());
         return Ok(());
     }
     let m = &drive.meta;
@@ -145,7 +124,7 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
     writeln!(out, "re-mounts:  {}", pipeline.remounts().describe(t0))?;
     writeln!(out, "gyro:       {} (taken off every window)", pipeline.yaw_rate_bias())?;
     writeln!(out, "level:      {}", pipeline.warm_start_outcome())?;
-    writeln!(out, "input:      {}", describe_drops(&stats))?;
+    writeln!(out, "input:      {}", pipeline.input_summary())?;
     out.flush()?;
     Ok(())
 }

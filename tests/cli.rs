@@ -140,6 +140,8 @@ fn summary_reports_angle_convergence_and_drops() {
     assert!(s.contains("converged:"), "{s}");
     assert!(s.contains("repeated or backwards timestamps"), "{s}");
     assert!(s.contains("1 gap over 0.2 s"), "{s}");
+    // Its one gap (1.6 s) is shorter than the levelling's restart_gap_s.
+    assert!(!s.contains("levelling restarted"), "{s}");
     assert!(s.contains("\nre-mounts:  none detected\n"), "{s}");
     // The yaw-rate bias line: this drive never stands, so any bias comes from the most common yaw rate.
     assert!(s.lines().any(|l| l.starts_with("gyro:       ") && (l.contains("most common yaw rate") || l.contains("no yaw-rate bias learned"))), "{s}");
@@ -195,6 +197,9 @@ fn estimate_reports_the_remounts_it_detected() {
     assert!((235.0..255.0).contains(&at), "{on}");
     let fin: f64 = line(&on, "final yaw:").split_whitespace().nth(2).and_then(|y| y.trim_end_matches('°').parse().ok()).unwrap();
     assert!(wrap(fin + 70.0).abs() < 5.0, "{on}");
+    // The box was turned about up, not tilted: the levelling keeps its up
+    // direction across the gap, and says so.
+    assert!(line(&on, "input:").ends_with("; levelling restarted after 1 gap over 5 s: 1 kept the up direction from before the gap"), "{on}");
     let off = summary(&["--param", "classical.gap_restart_s=0", "--param", "classical.change_memory_s=0"]);
     assert_eq!(line(&off, "re-mounts:  "), "re-mounts:  none detected", "{off}");
 }

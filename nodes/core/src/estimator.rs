@@ -93,10 +93,12 @@ pub struct ClassicalConfig {
     pub gap_restart_s: f64,
     /// `change_sigmas` for the set started after a gap. A re-mount is far
     /// likelier across a gap than at any moment of driving, so one step of
-    /// disagreement decides (no run of steps, unlike `change_restart_steps`);
-    /// 15 σ, more than a restarted set's `change_restart_sigmas`, keeps a
-    /// young set's too-small σ from switching when nothing was re-mounted
-    /// (see the README, "A re-mount hidden in a gap").
+    /// disagreement decides (no run of steps, unlike `change_restart_steps`).
+    /// Default 6 σ since stop 23, when the level began to survive a gap
+    /// ([`crate::level::Leveler::restart`]); it was 15 σ before, because a
+    /// fresh set over a levelling that started cold after the gap was often
+    /// tens of degrees off at a small σ and switched when nothing was
+    /// re-mounted (see the README, "A re-mount hidden in a gap").
     pub gap_restart_sigmas: f64,
     /// Vertical-curvature evidence: the band-pass applied to a_z and the
     /// horizontal rates before they are correlated, length of the high-pass
@@ -283,7 +285,7 @@ impl Default for ClassicalConfig {
             change_restart_sigmas: 10.0,
             change_restart_steps: 6,
             gap_restart_s: 5.0,
-            gap_restart_sigmas: 15.0,
+            gap_restart_sigmas: 6.0,
             vertical_highpass_s: 10.0,
             vertical_lowpass_s: 0.5,
             vertical_correlation_steps: 0.0,

@@ -18,8 +18,10 @@ pub struct LevelConfig {
     pub tau_s: f64,
     /// Largest gyro bias the filter may estimate, rad/s.
     pub max_bias_rad_s: f64,
-    /// After a gap longer than this the start-up gain restarts (a re-mount
-    /// may have happened unseen), seconds.
+    /// After a gap longer than this the levelling restarts (a re-mount may
+    /// have happened unseen), seconds: the first sample after the gap keeps
+    /// the up direction from before it, or starts cold, by the warm-start
+    /// rule ([`Leveler::restart`]).
     pub restart_gap_s: f64,
     /// Memory of the horizontal gyro-bias estimate, seconds (0 = off): a car
     /// cannot keep rotating about a horizontal axis (its roll and pitch are
@@ -273,6 +275,12 @@ pub struct Leveler {
     initialised: bool,
     stillness: Stillness,
     warm: WarmStart,
+    /// After a gap ([`Leveler::restart`]): the up direction, g and weight
+    /// (seconds) from before it, which the first sample after the gap
+    /// accepts or rejects like a saved state.
+    resume: Option<(Vector3<f64>, f64, f64)>,
+    /// Gap restarts that kept the old up direction, and that started cold.
+    restarts: [u32; 2],
 }
 
 /// Seconds of levelling before [`Leveler::state`] has a state worth saving:
@@ -284,7 +292,7 @@ pub const LEVEL_STATE_MIN_S: f64 = 30.0;
 impl Leveler {
     /// A leveller that initialises on its first sample.
     pub fn new(cfg: LevelConfig) -> Self {
-        Leveler { cfg, up: Vector3::z(), bias: Vector3::zeros(), g_mag: 9.80665, elapsed: 0.0, turn_s: 0.0, initialised: false, stillness: Stillness::default(), warm: WarmStart::Cold }
+        Leveler { cfg, up: Vector3::z(), bias: Vector3::zeros(), g_mag: 9.80665, elapsed: 0.0, turn_s: 0.0, initialised: false, stillness: Stillness::default(), warm: WarmStart::Cold, resume: None, restarts: [0; 2] }
     }
 
     /// The current up direction (unit) in the sensor frame.
@@ -333,12 +341,44 @@ impl Leveler {
         (self.initialised && self.elapsed >= LEVEL_STATE_MIN_S).then(|| LevelState { up: self.up.into(), g_m_s2: self.g_mag, levelled_s: self.elapsed })
     }
 
-    /// Restart the fast start-up gain, keeping the current up vector as the
-    /// first guess: used after a long gap, when the unit may have been
-    /// re-mounted while nothing was logged (the gyro cannot have seen it).
+    /// Restart after a long gap, when the unit may have been re-mounted
+    /// while nothing was logged (the gyro cannot have seen it). The first
+    /// sample after the gap decides, as for a saved state at start-up: if
+    /// its specific force is within [`LevelConfig::warm_start_max_deg`] of
+    /// the current up direction, the filter keeps that direction with the
+    /// weight of [`LevelConfig::warm_start_s`] seconds of averaging (or of
+    /// what it had averaged, if less), so that it can still follow a new
+    /// tilt within seconds; otherwise (tilted further, or warm starts off)
+    /// it starts cold from that sample. A box that was not re-tilted thus
+    /// does not take the running mean of a moving car's specific force for
+    /// up, which leans towards its acceleration for tens of seconds (see the
+    /// README, "The level across a gap").
     pub fn restart(&mut self) {
-        self.elapsed = 0.0;
         self.turn_s = 0.0;
+        if self.initialised && self.cfg.warm_start_s > 0.0 {
+            self.resume = Some((self.up, self.g_mag, self.elapsed.min(self.cfg.warm_start_s)));
+        }
+        self.elapsed = 0.0;
+        self.initialised = false;
+    }
+
+    /// Gap restarts so far ([`Leveler::restart`]): how many kept the up
+    /// direction from before the gap, and how many started cold.
+    pub fn gap_restarts(&self) -> (u32, u32) {
+        (self.restarts[0], self.restarts[1])
+    }
+
+    /// The gap restarts in words, for logs (none if there was none):
+    /// `levelling restarted after 2 gaps over 5 s: 1 kept the up direction
+    /// from before the gap, 1 started cold (re-mounted or tilted?)`.
+    pub fn describe_gap_restarts(&self, restart_gap_s: f64) -> Option<String> {
+        let [kept, cold] = self.restarts;
+        let n = kept + cold;
+        (n > 0).then(|| {
+            let plural = if n == 1 { "" } else { "s" };
+            let cold = if cold > 0 { format!(", {cold} started cold (the first sample was over {}° from the old up: re-mounted or tilted?)", self.cfg.warm_start_max_deg) } else { String::new() };
+            format!("levelling restarted after {n} gap{plural} over {restart_gap_s} s: {kept} kept the up direction from before the gap{cold}")
+        })
     }
 
     /// Update with one sample taken `dt` seconds after the previous one
@@ -364,6 +404,13 @@ impl Leveler {
                     } else {
                         WarmStart::Rejected { off_deg }
                     };
+                }
+                if let Some((up, g_mag, weight_s)) = self.resume.take() {
+                    let kept = up.angle(&self.up).to_degrees() <= self.cfg.warm_start_max_deg;
+                    if kept {
+                        (self.up, self.g_mag, self.elapsed) = (up, g_mag, weight_s);
+                    }
+                    self.restarts[usize::from(!kept)] += 1;
                 }
                 self.stillness = Stillness { mean_w: w, mean_a: a, ..Stillness::default() };
             }
@@ -611,16 +658,22 @@ mod tests {
     /// after the start of a drive that sets off with a steady 2 m/s²
     /// forward acceleration, cold or from `seed`.
     fn tilt_after_accelerating(up: Vector3<f64>, seed: Option<LevelState>, secs: f64) -> (f64, WarmStart) {
-        let fwd = Vector3::x().cross(&up).cross(&up) * -1.0;
         let mut lv = Leveler::new(LevelConfig::default());
         if let Some(s) = seed {
             lv.warm_start(s);
         }
-        let a = up * 9.8 + fwd.normalize() * 2.0;
+        accelerate(&mut lv, up, secs);
+        (lv.up().angle(&up).to_degrees(), lv.warm_start_outcome())
+    }
+
+    /// `secs` at 20 Hz of a car with up `up` accelerating at 2 m/s² along
+    /// the sensor's x axis (made horizontal).
+    fn accelerate(lv: &mut Leveler, up: Vector3<f64>, secs: f64) {
+        let fwd = (Vector3::x() - up * up.x).normalize();
+        let a = up * 9.8 + fwd * 2.0;
         for _ in 0..(secs * 20.0) as usize {
             lv.update(a.into(), [0.0; 3], 0.05);
         }
-        (lv.up().angle(&up).to_degrees(), lv.warm_start_outcome())
     }
 
     #[test]
@@ -639,6 +692,67 @@ mod tests {
         // its weight of `warm_start_s` seconds against the seconds since.
         assert!(cold1 > 10.0, "cold start tilted only {cold1:.2}°");
         assert!(warm1 < 0.5 * cold1 && warm5 < 0.7 * cold5, "warm start: {warm1:.2}° / {warm5:.2}°");
+    }
+
+    /// Levelling error, degrees, of a unit levelled for 60 s at rest with
+    /// up `before`, then, after a gap ([`Leveler::restart`]), `secs` of a
+    /// car accelerating at 2 m/s² with up `after`; and the gap restarts.
+    fn tilt_after_a_gap(cfg: LevelConfig, before: Vector3<f64>, after: Vector3<f64>, secs: f64) -> (f64, (u32, u32)) {
+        let mut lv = Leveler::new(cfg);
+        for _ in 0..1200 {
+            lv.update((before * 9.8).into(), [0.0; 3], 0.05);
+        }
+        lv.restart();
+        accelerate(&mut lv, after, secs);
+        (lv.up().angle(&after).to_degrees(), lv.gap_restarts())
+    }
+
+    #[test]
+    fn a_gap_keeps_the_up_direction_unless_the_box_was_tilted() {
+        let up = Vector3::new(0.1, -0.05, 1.0).normalize();
+        let cold_cfg = LevelConfig { warm_start_s: 0.0, ..LevelConfig::default() };
+        // Not re-tilted: the first sample after the gap (11.5° off, the
+        // car's acceleration) is within 15° of the old up, which is kept
+        // with 3 s of weight instead of taking the sample for up.
+        let (kept1, how) = tilt_after_a_gap(LevelConfig::default(), up, up, 1.0);
+        let (cold1, how_cold) = tilt_after_a_gap(cold_cfg, up, up, 1.0);
+        let (kept5, _) = tilt_after_a_gap(LevelConfig::default(), up, up, 5.0);
+        let (cold5, _) = tilt_after_a_gap(cold_cfg, up, up, 5.0);
+        eprintln!("after a gap, tilt at 1 s: kept {kept1:.2}°, cold {cold1:.2}°; at 5 s: kept {kept5:.2}°, cold {cold5:.2}°");
+        assert_eq!((how, how_cold), ((1, 0), (0, 0)));
+        assert!(cold1 > 10.0, "a cold restart tilted only {cold1:.2}°: the test does not exercise it");
+        assert!(kept1 < 0.5 * cold1 && kept5 < 0.7 * cold5, "kept: {kept1:.2}° / {kept5:.2}°, cold {cold1:.2}° / {cold5:.2}°");
+        // Re-tilted by 30° in the gap: the old up is dropped, and the
+        // restart is as cold as with warm starts off.
+        let tilted = Vector3::new(0.0, 0.5, 0.866).normalize();
+        let (dropped, how) = tilt_after_a_gap(LevelConfig::default(), tilted, up, 3.0);
+        let (cold, _) = tilt_after_a_gap(cold_cfg, tilted, up, 3.0);
+        assert_eq!(how, (0, 1));
+        assert_eq!(dropped, cold, "a dropped up direction must leave a cold start");
+        // A smaller re-tilt in the gap (to 8° about x, 12.6° from the old
+        // up) keeps the old up, and is followed within seconds: the old up
+        // weighs 3 s, not the minute it had averaged (without a restart
+        // the 60 s time constant would leave most of it after 30 s).
+        let small = Vector3::new(0.0, 8f64.to_radians().sin(), 8f64.to_radians().cos());
+        let off_after_30_s = |restart: bool| {
+            let mut lv = Leveler::new(LevelConfig::default());
+            for _ in 0..1200 {
+                lv.update((up * 9.8).into(), [0.0; 3], 0.05);
+            }
+            if restart {
+                lv.restart();
+            }
+            lv.update((small * 9.8).into(), [0.0; 3], 0.0);
+            for _ in 0..600 {
+                lv.update((small * 9.8).into(), [0.0; 3], 0.05);
+            }
+            (lv.up().angle(&small).to_degrees(), lv.gap_restarts())
+        };
+        let ((restarted, how), (unrestarted, _)) = (off_after_30_s(true), off_after_30_s(false));
+        assert_eq!(how, (1, 0));
+        // About a running mean's 3 s of the old up against 31 s of the new
+        // (1.1°; the filter's bias term slows it a little).
+        assert!(restarted < 2.0 && unrestarted > 5.0, "30 s after a re-tilt {restarted:.2}° off, {unrestarted:.2}° without the restart");
     }
 
     #[test]

@@ -43,6 +43,10 @@ impl Stage for Preprocessor {
     fn push(&mut self, input: &ImuSample, out: &mut Vec<LevelSample>) {
         Preprocessor::push(self, input, out)
     }
+
+    fn summary(&self) -> Option<String> {
+        Some(Preprocessor::summary(self))
+    }
 }
 
 /// Seconds of levelling between two saves of the level state.
@@ -131,6 +135,10 @@ impl Stage for KeptPreprocessor {
             _ => {}
         }
         (!lines.is_empty()).then(|| lines.join("; "))
+    }
+
+    fn summary(&self) -> Option<String> {
+        Some(self.pre.summary())
     }
 }
 
@@ -464,6 +472,12 @@ impl Pipeline {
     /// Preprocessing counters (what was dropped and why).
     pub fn stats(&self) -> &PreprocessStats {
         self.pre.stats()
+    }
+
+    /// What preprocessing dropped, and the levelling's gap restarts
+    /// ([`Preprocessor::summary`]).
+    pub fn input_summary(&self) -> String {
+        self.pre.summary()
     }
 
     /// The yaw-rate bias learned so far ([`InferStage::yaw_rate_bias`]).

@@ -65,6 +65,26 @@ pub struct PreprocessStats {
     pub rate_changes: u64,
 }
 
+impl std::fmt::Display for PreprocessStats {
+    /// What was dropped, and the gaps: `dropped 24 of 4354 samples: …`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "dropped {} of {} samples: {} non-finite, {} implausible (> 8 g or > 20 rad/s), {} repeated or backwards timestamps",
+            self.received - self.accepted,
+            self.received,
+            self.dropped_nonfinite,
+            self.dropped_outlier,
+            self.dropped_time
+        )?;
+        if self.seq_missing > 0 {
+            write!(f, ", {} missing sequence numbers", self.seq_missing)?;
+        }
+        let plural = if self.gaps == 1 { "" } else { "s" };
+        write!(f, "; {} gap{plural} over 0.2 s (longest {:.2} s, not interpolated)", self.gaps, self.max_gap_ns as f64 * 1e-9)
+    }
+}
+
 /// The preprocessing stage: raw IMU samples in, levelled 20 Hz samples out.
 #[derive(Clone, Debug)]
 pub struct Preprocessor {
@@ -106,6 +126,15 @@ impl Preprocessor {
     /// Counters so far.
     pub fn stats(&self) -> &PreprocessStats {
         &self.stats
+    }
+
+    /// What the stage dropped, and how the levelling restarted after long
+    /// gaps (if any did): the node's last log line.
+    pub fn summary(&self) -> String {
+        match self.leveler.describe_gap_restarts(self.cfg.level.restart_gap_s) {
+            Some(restarts) => format!("{}; {restarts}", self.stats),
+            None => self.stats.to_string(),
+        }
     }
 
     /// The estimated input rate, Hz (0 before two samples).
