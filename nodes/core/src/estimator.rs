@@ -1182,6 +1182,10 @@ impl Classical {
             }
         }
         let Some(stats) = winner else { return false };
+        // The short-term statistics hold the old mounting's samples (up to
+        // their memory) unless they won: they go on from the winner's, or
+        // they would soon disagree with it and switch back.
+        self.short.stats = stats.clone();
         self.long = stats;
         self.short.disagree = 0;
         // The restarted sets may hold samples from before the re-mount;

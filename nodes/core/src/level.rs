@@ -20,9 +20,15 @@ pub struct LevelConfig {
     pub max_bias_rad_s: f64,
     /// After a gap longer than this the levelling restarts (a re-mount may
     /// have happened unseen), seconds: the first sample after the gap keeps
-    /// the up direction from before it, or starts cold, by the warm-start
-    /// rule ([`Leveler::restart`]).
+    /// the up direction from before it, or starts cold
+    /// ([`Leveler::restart`]).
     pub restart_gap_s: f64,
+    /// After such a gap, the up direction from before it is kept, if the
+    /// first sample after the gap is within [`LevelConfig::warm_start_max_deg`]
+    /// of it, with the weight of this many seconds of averaging (or of what
+    /// it had averaged, if less); 0 = every gap restart is cold. Default 10
+    /// (see the README, "The level across a gap").
+    pub restart_weight_s: f64,
     /// Memory of the horizontal gyro-bias estimate, seconds (0 = off): a car
     /// cannot keep rotating about a horizontal axis (its roll and pitch are
     /// bounded), so the mean of the angular rate perpendicular to up is the
@@ -105,7 +111,7 @@ impl LevelConfig {
         if !(self.tau_s.is_finite() && self.tau_s > 0.0) {
             return Err(format!("preprocess.level.tau_s = {}: must be a number above 0", self.tau_s));
         }
-        for (key, v) in [("max_bias_rad_s", self.max_bias_rad_s), ("restart_gap_s", self.restart_gap_s), ("bias_memory_s", self.bias_memory_s), ("still_bias_memory_s", self.still_bias_memory_s), ("warm_start_s", self.warm_start_s), ("turn_axis_weight_s", self.turn_axis_weight_s)] {
+        for (key, v) in [("max_bias_rad_s", self.max_bias_rad_s), ("restart_gap_s", self.restart_gap_s), ("restart_weight_s", self.restart_weight_s), ("bias_memory_s", self.bias_memory_s), ("still_bias_memory_s", self.still_bias_memory_s), ("warm_start_s", self.warm_start_s), ("turn_axis_weight_s", self.turn_axis_weight_s)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("preprocess.level.{key} = {v}: must be a number, 0 or more"));
             }
@@ -119,7 +125,7 @@ impl LevelConfig {
 
 impl Default for LevelConfig {
     fn default() -> Self {
-        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05, restart_gap_s: 5.0, bias_memory_s: 0.0, still_bias_memory_s: 5.0, warm_start_s: 3.0, warm_start_max_deg: 15.0, turn_axis_weight_s: 10.0 }
+        LevelConfig { tau_s: 60.0, max_bias_rad_s: 0.05, restart_gap_s: 5.0, restart_weight_s: 10.0, bias_memory_s: 0.0, still_bias_memory_s: 5.0, warm_start_s: 3.0, warm_start_max_deg: 15.0, turn_axis_weight_s: 10.0 }
     }
 }
 
@@ -346,17 +352,17 @@ impl Leveler {
     /// sample after the gap decides, as for a saved state at start-up: if
     /// its specific force is within [`LevelConfig::warm_start_max_deg`] of
     /// the current up direction, the filter keeps that direction with the
-    /// weight of [`LevelConfig::warm_start_s`] seconds of averaging (or of
-    /// what it had averaged, if less), so that it can still follow a new
-    /// tilt within seconds; otherwise (tilted further, or warm starts off)
-    /// it starts cold from that sample. A box that was not re-tilted thus
+    /// weight of [`LevelConfig::restart_weight_s`] seconds of averaging (or
+    /// of what it had averaged, if less), so that it can still follow a new
+    /// tilt within seconds; otherwise (tilted further, or the weight 0) it
+    /// starts cold from that sample. A box that was not re-tilted thus
     /// does not take the running mean of a moving car's specific force for
     /// up, which leans towards its acceleration for tens of seconds (see the
     /// README, "The level across a gap").
     pub fn restart(&mut self) {
         self.turn_s = 0.0;
-        if self.initialised && self.cfg.warm_start_s > 0.0 {
-            self.resume = Some((self.up, self.g_mag, self.elapsed.min(self.cfg.warm_start_s)));
+        if self.initialised && self.cfg.restart_weight_s > 0.0 {
+            self.resume = Some((self.up, self.g_mag, self.elapsed.min(self.cfg.restart_weight_s)));
         }
         self.elapsed = 0.0;
         self.initialised = false;
@@ -710,10 +716,10 @@ mod tests {
     #[test]
     fn a_gap_keeps_the_up_direction_unless_the_box_was_tilted() {
         let up = Vector3::new(0.1, -0.05, 1.0).normalize();
-        let cold_cfg = LevelConfig { warm_start_s: 0.0, ..LevelConfig::default() };
+        let cold_cfg = LevelConfig { restart_weight_s: 0.0, ..LevelConfig::default() };
         // Not re-tilted: the first sample after the gap (11.5° off, the
         // car's acceleration) is within 15° of the old up, which is kept
-        // with 3 s of weight instead of taking the sample for up.
+        // with 10 s of weight instead of taking the sample for up.
         let (kept1, how) = tilt_after_a_gap(LevelConfig::default(), up, up, 1.0);
         let (cold1, how_cold) = tilt_after_a_gap(cold_cfg, up, up, 1.0);
         let (kept5, _) = tilt_after_a_gap(LevelConfig::default(), up, up, 5.0);
@@ -723,16 +729,16 @@ mod tests {
         assert!(cold1 > 10.0, "a cold restart tilted only {cold1:.2}°: the test does not exercise it");
         assert!(kept1 < 0.5 * cold1 && kept5 < 0.7 * cold5, "kept: {kept1:.2}° / {kept5:.2}°, cold {cold1:.2}° / {cold5:.2}°");
         // Re-tilted by 30° in the gap: the old up is dropped, and the
-        // restart is as cold as with warm starts off.
+        // restart is as cold as with a weight of 0.
         let tilted = Vector3::new(0.0, 0.5, 0.866).normalize();
         let (dropped, how) = tilt_after_a_gap(LevelConfig::default(), tilted, up, 3.0);
         let (cold, _) = tilt_after_a_gap(cold_cfg, tilted, up, 3.0);
         assert_eq!(how, (0, 1));
         assert_eq!(dropped, cold, "a dropped up direction must leave a cold start");
         // A smaller re-tilt in the gap (to 8° about x, 12.6° from the old
-        // up) keeps the old up, and is followed within seconds: the old up
-        // weighs 3 s, not the minute it had averaged (without a restart
-        // the 60 s time constant would leave most of it after 30 s).
+        // up) keeps the old up, and is followed within tens of seconds: the
+        // old up weighs 10 s, not the minute it had averaged (without a
+        // restart the 60 s time constant would leave most of it after 30 s).
         let small = Vector3::new(0.0, 8f64.to_radians().sin(), 8f64.to_radians().cos());
         let off_after_30_s = |restart: bool| {
             let mut lv = Leveler::new(LevelConfig::default());
@@ -750,9 +756,10 @@ mod tests {
         };
         let ((restarted, how), (unrestarted, _)) = (off_after_30_s(true), off_after_30_s(false));
         assert_eq!(how, (1, 0));
-        // About a running mean's 3 s of the old up against 31 s of the new
-        // (1.1°; the filter's bias term slows it a little).
-        assert!(restarted < 2.0 && unrestarted > 5.0, "30 s after a re-tilt {restarted:.2}° off, {unrestarted:.2}° without the restart");
+        // About a running mean's 10 s of the old up against 31 s of the new
+        // (3.1°; the filter's bias term slows it a little).
+        eprintln!("30 s after a re-tilt: {restarted:.2}° off, {unrestarted:.2}° without the restart");
+        assert!(restarted < 4.5 && unrestarted > 6.5, "30 s after a re-tilt {restarted:.2}° off, {unrestarted:.2}° without the restart");
     }
 
     #[test]
@@ -828,6 +835,7 @@ mod tests {
         assert!(LevelConfig { still_bias_memory_s: f64::NAN, ..LevelConfig::default() }.check().unwrap_err().starts_with("preprocess.level.still_bias_memory_s = NaN"));
         assert!(LevelConfig { tau_s: 0.0, ..LevelConfig::default() }.check().unwrap_err().starts_with("preprocess.level.tau_s = 0"));
         assert!(LevelConfig { warm_start_s: -1.0, ..LevelConfig::default() }.check().unwrap_err().starts_with("preprocess.level.warm_start_s = -1"));
+        assert!(LevelConfig { restart_weight_s: f64::INFINITY, ..LevelConfig::default() }.check().unwrap_err().starts_with("preprocess.level.restart_weight_s = inf"));
         assert_eq!(LevelConfig { warm_start_max_deg: 100.0, ..LevelConfig::default() }.check(), Err("preprocess.level.warm_start_max_deg = 100: must be from 0 to 90 degrees".into()));
     }
 

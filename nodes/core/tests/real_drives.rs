@@ -785,6 +785,20 @@ fn a_remount_hidden_in_a_gap_is_found_by_fresh_statistics() {
         yaws(&run_drive(&drive, "kitti", 0.0, 0.0, Some(Change { at_s: 230.0, ..change }), None, &cfg, &mountnet_core::pipeline::make_estimator).unwrap_or_else(|e| panic!("{e}")))
     };
     assert_eq!(whole(5.0), whole(0.0));
+    // A 30 s gap (the data resumes at 255 s, the box turned in it): once
+    // the fresh set has replaced the old statistics it is not switched
+    // back. Until stop 23 the short-term statistics, which still held the
+    // old mounting's samples, disagreed with the new estimate within
+    // seconds and restored the old mounting.
+    // (A box mounted at −82.5° and turned to +13.5°, as in one of the
+    // eval's train runs that showed it.)
+    let gapped30 = drive.without(225.0, 30.0);
+    let run30 = run_drive(&gapped30, "kitti", 0.0, -82.5, Some(Change { at_s: 255.0, second_deg: 13.5, ..change }), None, &PipelineConfig::default(), &mountnet_core::pipeline::make_estimator).unwrap_or_else(|e| panic!("{e}"));
+    let after: Vec<_> = run30.steps.iter().filter(|s| s.t_s >= 255.0).copied().collect();
+    let back30 = time_to_stay_under(&after, 8.0).map(|t| t - 255.0);
+    let worst = after.iter().filter(|s| s.t_s >= 265.0).filter_map(|s| s.err()).fold(0.0, f64::max);
+    eprintln!("after a 30 s gap: back under 8° after {back30:?} s, worst error from 10 s on {worst:.1}°");
+    assert!(back30.is_some_and(|b| b <= 10.0) && worst < 8.0, "after a 30 s gap back under 8° after {back30:?} s, worst from 10 s on {worst:.1}°");
 }
 
 /// A constant yaw-rate bias (an uncalibrated MEMS gyro's) added to real
