@@ -141,6 +141,8 @@ fn the_level_state_is_kept_across_runs_of_the_pipeline() {
     let extra = format!("[state]\nlevel_file = \"{}\"\n", file.display());
     let (first, log) = run_to_end_with(drive, 0.0, &extra);
     assert!(log.contains("preprocess: no level state in") && log.contains("preprocess: level state saved to"), "first run:\n{log}");
+    // The node's last line says what it dropped, as `mountnet estimate` does.
+    assert!(log.contains("preprocess: dropped 0 of 8737 samples: 0 non-finite"), "first run:\n{log}");
     assert!(first == estimate(drive), "a cold start differs from `mountnet estimate`\n{log}");
     let saved: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
     assert_eq!(saved["format"], "mountnet-level-state");

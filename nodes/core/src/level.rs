@@ -354,7 +354,7 @@ impl Leveler {
     /// the current up direction, the filter keeps that direction with the
     /// weight of [`LevelConfig::restart_weight_s`] seconds of averaging (or
     /// of what it had averaged, if less), so that it can still follow a new
-    /// tilt within seconds; otherwise (tilted further, or the weight 0) it
+    /// tilt within tens of seconds; otherwise (tilted further, or the weight 0) it
     /// starts cold from that sample. A box that was not re-tilted thus
     /// does not take the running mean of a moving car's specific force for
     /// up, which leans towards its acceleration for tens of seconds (see the
@@ -376,7 +376,8 @@ impl Leveler {
 
     /// The gap restarts in words, for logs (none if there was none):
     /// `levelling restarted after 2 gaps over 5 s: 1 kept the up direction
-    /// from before the gap, 1 started cold (re-mounted or tilted?)`.
+    /// from before the gap, 1 started cold (the first sample was over 15°
+    /// from the old up: re-mounted or tilted?)`.
     pub fn describe_gap_restarts(&self, restart_gap_s: f64) -> Option<String> {
         let [kept, cold] = self.restarts;
         let n = kept + cold;
@@ -735,6 +736,17 @@ mod tests {
         let (cold, _) = tilt_after_a_gap(cold_cfg, tilted, up, 3.0);
         assert_eq!(how, (0, 1));
         assert_eq!(dropped, cold, "a dropped up direction must leave a cold start");
+        // The log line names both kinds.
+        let mut lv = Leveler::new(LevelConfig::default());
+        assert_eq!(lv.describe_gap_restarts(5.0), None);
+        lv.update((up * 9.8).into(), [0.0; 3], 0.05);
+        for dir in [up, tilted] {
+            lv.restart();
+            lv.update((dir * 9.8).into(), [0.0; 3], 0.05);
+        }
+        assert_eq!(lv.gap_restarts(), (1, 1));
+        let line = lv.describe_gap_restarts(5.0).unwrap_or_default();
+        assert_eq!(line, "levelling restarted after 2 gaps over 5 s: 1 kept the up direction from before the gap, 1 started cold (the first sample was over 15° from the old up: re-mounted or tilted?)");
         // A smaller re-tilt in the gap (to 8° about x, 12.6° from the old
         // up) keeps the old up, and is followed within tens of seconds: the
         // old up weighs 10 s, not the minute it had averaged (without a
