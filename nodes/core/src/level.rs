@@ -388,6 +388,21 @@ impl Leveler {
         })
     }
 
+    /// At the first sample (`self.up` is its direction): start from `up`
+    /// instead, with `g_mag` and the weight of `weight_s` seconds of
+    /// averaging, if it lies within [`LevelConfig::warm_start_max_deg`] of
+    /// the sample (a saved state at start-up, or the up direction from
+    /// before a gap). The angle between them, degrees, and whether `up` was
+    /// taken.
+    fn adopt(&mut self, up: Vector3<f64>, g_mag: f64, weight_s: f64) -> (f64, bool) {
+        let off_deg = up.angle(&self.up).to_degrees();
+        let taken = off_deg <= self.cfg.warm_start_max_deg;
+        if taken {
+            (self.up, self.g_mag, self.elapsed) = (up, g_mag, weight_s);
+        }
+        (off_deg, taken)
+    }
+
     /// Update with one sample taken `dt` seconds after the previous one
     /// (`dt` = 0 after a gap: no propagation) and return it levelled.
     #[inline]
@@ -401,22 +416,11 @@ impl Leveler {
                 self.g_mag = an;
                 self.initialised = true;
                 if let WarmStart::Pending(saved) = self.warm {
-                    let saved_up = Vector3::from(saved.up);
-                    let off_deg = saved_up.angle(&self.up).to_degrees();
-                    self.warm = if off_deg <= self.cfg.warm_start_max_deg {
-                        self.up = saved_up;
-                        self.g_mag = saved.g_m_s2;
-                        self.elapsed = self.cfg.warm_start_s;
-                        WarmStart::Used { off_deg }
-                    } else {
-                        WarmStart::Rejected { off_deg }
-                    };
+                    let (off_deg, used) = self.adopt(Vector3::from(saved.up), saved.g_m_s2, self.cfg.warm_start_s);
+                    self.warm = if used { WarmStart::Used { off_deg } } else { WarmStart::Rejected { off_deg } };
                 }
                 if let Some((up, g_mag, weight_s)) = self.resume.take() {
-                    let kept = up.angle(&self.up).to_degrees() <= self.cfg.warm_start_max_deg;
-                    if kept {
-                        (self.up, self.g_mag, self.elapsed) = (up, g_mag, weight_s);
-                    }
+                    let (_, kept) = self.adopt(up, g_mag, weight_s);
                     self.restarts[usize::from(!kept)] += 1;
                 }
                 self.stillness = Stillness { mean_w: w, mean_a: a, ..Stillness::default() };
