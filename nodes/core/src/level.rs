@@ -378,13 +378,13 @@ impl Leveler {
     /// `levelling restarted after 2 gaps over 5 s: 1 kept the up direction
     /// from before the gap, 1 started cold (the first sample was over 15°
     /// from the old up: re-mounted or tilted?)`.
-    pub fn describe_gap_restarts(&self, restart_gap_s: f64) -> Option<String> {
+    pub fn describe_gap_restarts(&self) -> Option<String> {
         let [kept, cold] = self.restarts;
         let n = kept + cold;
         (n > 0).then(|| {
             let plural = if n == 1 { "" } else { "s" };
             let cold = if cold > 0 { format!(", {cold} started cold (the first sample was over {}° from the old up: re-mounted or tilted?)", self.cfg.warm_start_max_deg) } else { String::new() };
-            format!("levelling restarted after {n} gap{plural} over {restart_gap_s} s: {kept} kept the up direction from before the gap{cold}")
+            format!("levelling restarted after {n} gap{plural} over {} s: {kept} kept the up direction from before the gap{cold}", self.cfg.restart_gap_s)
         })
     }
 
@@ -742,14 +742,14 @@ mod tests {
         assert_eq!(dropped, cold, "a dropped up direction must leave a cold start");
         // The log line names both kinds.
         let mut lv = Leveler::new(LevelConfig::default());
-        assert_eq!(lv.describe_gap_restarts(5.0), None);
+        assert_eq!(lv.describe_gap_restarts(), None);
         lv.update((up * 9.8).into(), [0.0; 3], 0.05);
         for dir in [up, tilted] {
             lv.restart();
             lv.update((dir * 9.8).into(), [0.0; 3], 0.05);
         }
         assert_eq!(lv.gap_restarts(), (1, 1));
-        let line = lv.describe_gap_restarts(5.0).unwrap_or_default();
+        let line = lv.describe_gap_restarts().unwrap_or_default();
         assert_eq!(line, "levelling restarted after 2 gaps over 5 s: 1 kept the up direction from before the gap, 1 started cold (the first sample was over 15° from the old up: re-mounted or tilted?)");
         // A smaller re-tilt in the gap (to 8° about x, 12.6° from the old
         // up) keeps the old up, and is followed within tens of seconds: the

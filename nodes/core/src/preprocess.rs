@@ -131,7 +131,7 @@ impl Preprocessor {
     /// What the stage dropped, and how the levelling restarted after long
     /// gaps (if any did): the node's last log line.
     pub fn summary(&self) -> String {
-        match self.leveler.describe_gap_restarts(self.cfg.level.restart_gap_s) {
+        match self.leveler.describe_gap_restarts() {
             Some(restarts) => format!("{}; {restarts}", self.stats),
             None => self.stats.to_string(),
         }
