@@ -2,7 +2,8 @@
 # Reproduce the README's MountNet table: the three estimators side by side on
 # the held-out test drives of models/split.json (and on the val drives), then
 # the table's stress rows on test: a reset at the change, the box turned in
-# 1 s (seen by the gyro), the box turned in a 10 s gap (unseen), and a
+# 1 s (seen by the gyro), the box turned in a 10 s gap (unseen), the box
+# turned in a 10 s gap while the car stands (unseen; since stop 25), and a
 # 0.05 rad/s yaw-rate bias.
 # Usage: scripts/eval-table.sh [DATA_DIR]   (default ../shared/data)
 set -eu
@@ -21,15 +22,16 @@ for subset in test val; do
     $BIN eval --data "$DATA" --split models/split.json --subset $subset $(args_of $est) --rotations 5 --seed 1 --out out/eval-$subset/$est --no-plots
   done
 done
-for row in reset turn gap bias; do
+for row in reset turn gap stop bias; do
   case $row in
     reset) extra="--reset-at-change" ;;
     turn) extra="--change-turn-s 1" ;;
     gap) extra="--change-gap-s 10" ;;
+    stop) extra="--change-at-stop --change-gap-s 10" ;;
     bias) extra="--gyro-bias 0,0,0.05" ;;
   esac
   for est in classical paper default; do
     echo "== test · $est · $extra"
-    $BIN eval --data "$DATA" --split models/split.json --subset test $(args_of $est) $extra --rotations 5 --seed 1 --out out/eval-test-$row/$est --no-plots | grep -E "^all|^mid-drive"
+    $BIN eval --data "$DATA" --split models/split.json --subset test $(args_of $est) $extra --rotations 5 --seed 1 --out out/eval-test-$row/$est --no-plots | grep -E "^all|^mid-drive|^the same timed from driving off"
   done
 done

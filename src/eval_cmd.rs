@@ -68,6 +68,15 @@ pub struct EvalArgs {
     /// gap; the constant runs measure what a gap costs without a re-mount.
     #[arg(long, default_value_t = 0.0, value_name = "S")]
     pub change_gap_s: f64,
+    /// Put the change in the middle of a standstill, as when the box is
+    /// re-mounted while the car stands: the standstill nearest half the
+    /// drive (reference speed under 0.3 m/s for at least 3 s, its middle at
+    /// least 15 s in, and 15 s of data after its end). A gap of
+    /// `--change-gap-s` is inserted there instead of cut out (the car stood
+    /// on while the box was off), for the constant runs too. Each such drive
+    /// makes one change run per rotation; drives without one are skipped.
+    #[arg(long)]
+    pub change_at_stop: bool,
     /// Add a constant gyro bias to every sample of every drive, rad/s in the
     /// sensor frame (X,Y,Z), as an uncalibrated MEMS gyro would have (an
     /// MPU-6050's is up to a few tenths of a rad/s): measures how the
@@ -132,6 +141,12 @@ struct Report {
     change_turn_s: f64,
     /// Seconds of data dropped at half of every drive (`--change-gap-s`).
     change_gap_s: f64,
+    /// `--change-at-stop`: for each drive, how long the car stood on after
+    /// the change (after the gap, with one), seconds.
+    change_at_stop: Option<Vec<f64>>,
+    /// `--change-at-stop`: the change runs timed from driving off (the
+    /// standstill's end) instead of from the change.
+    change_from_drive_off: Option<ChangeSummary>,
     /// The gyro bias added to every sample (`--gyro-bias`), rad/s.
     gyro_bias_rad_s: Option<Vec<f32>>,
     /// `--restart-mid-drive`, and how many runs' levelling started from
@@ -208,6 +223,18 @@ impl WarmCounts {
     }
 }
 
+/// The shortest standstill `--change-at-stop` puts a change in, seconds.
+const STOP_MIN_S: f64 = 3.0;
+
+/// The standstill of [`EvalArgs::change_at_stop`]: the one of at least
+/// [`STOP_MIN_S`] whose middle is nearest `half`, among those with 15 s of
+/// data before the middle and after the end.
+fn stop_near(drive: &Drive, half: f64) -> Option<(f64, f64)> {
+    let duration = drive.duration_s();
+    let mid = |(s, e): (f64, f64)| (s + e) / 2.0;
+    drive.standstills(STOP_MIN_S).into_iter().filter(|&(s, e)| mid((s, e)) >= 15.0 && e + 15.0 <= duration).min_by(|&x, &y| (mid(x) - half).abs().total_cmp(&(mid(y) - half).abs()))
+}
+
 /// Run the command.
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.data.is_dir(), "{}: not a folder", a.data.display());
@@ -229,6 +256,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.change_gap_s == 0.0 || !(a.change_turn_s > 0.0 || a.restart_mid_drive.is_some()), "--change-gap-s turns the box while nothing is logged: --change-turn-s and --restart-mid-drive do not combine with it");
     anyhow::ensure!(!(a.reset_at_change && a.change_turn_s > 0.0), "--reset-at-change and --change-turn-s measure different things (a fresh start, a turn the gyro sees): give one");
     anyhow::ensure!(a.restart_mid_drive.is_none() || !(a.reset_at_change || a.change_turn_s > 0.0), "--restart-mid-drive makes no mid-drive change runs: --reset-at-change and --change-turn-s do not apply");
+    anyhow::ensure!(!(a.change_at_stop && a.restart_mid_drive.is_some()), "--restart-mid-drive makes no mid-drive change runs: --change-at-stop does not apply");
     anyhow::ensure!(!(a.level_from_drive_mean && a.restart_mid_drive.is_some()), "--level-from-drive-mean and --restart-mid-drive both choose how the levelling starts: give one");
     let mut cfg = cfg;
     if a.level_from_drive_mean {
@@ -246,6 +274,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let mut skipped = Vec::new();
     let mut rows = Vec::new();
     let mut n_drives = 0;
+    // With --change-at-stop: how long each drive's car stood on after the
+    // change, and when each change run's car drove off.
+    let (mut stood_on, mut change_drive_off) = (Vec::new(), Vec::new());
     for f in &files {
         let name = f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         bar.set_message(name.clone());
@@ -282,9 +313,24 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             drive = second;
             seed = (restart == Restart::Warm).then_some(state);
         }
-        // Half the drive, before any gap is cut out of it.
+        // Where the change comes: half the drive (before any gap is cut out
+        // of it), or with --change-at-stop the middle of a standstill.
         let half = drive.duration_s() / 2.0;
-        if a.change_gap_s > 0.0 {
+        let (mut at, mut drive_off) = (half, None);
+        if a.change_at_stop {
+            let Some((start, end)) = stop_near(&drive, half) else {
+                let why = if drive.speed.iter().any(|v| v.is_finite()) { format!("no standstill of {STOP_MIN_S} s with 15 s of data before and after it") } else { "no reference speed to find a standstill by".into() };
+                skipped.push(format!("{}: {why} (--change-at-stop)", f.display()));
+                bar.inc(1);
+                continue;
+            };
+            at = (start + end) / 2.0;
+            stood_on.push(end - at);
+            drive_off = Some(end + a.change_gap_s);
+            if a.change_gap_s > 0.0 {
+                drive = drive.with_gap(at, a.change_gap_s);
+            }
+        } else if a.change_gap_s > 0.0 {
             drive = drive.without(half, a.change_gap_s);
         }
         n_drives += 1;
@@ -295,21 +341,25 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             let rot: f64 = rng.gen_range(-90.0..=90.0);
             drive_runs.push(run_drive(&drive, &group, base, rot, None, seed, &cfg, &factory).map_err(anyhow::Error::msg)?);
         }
-        // Mid-drive change: a second rotation at least 30° away, at half the drive.
-        let first: f64 = rng.gen_range(-90.0..=90.0);
-        let second = loop {
-            let s: f64 = rng.gen_range(-90.0..=90.0);
-            if (s - first).abs() >= 30.0 {
-                break s;
+        // Mid-drive change: a second rotation at least 30° away, at half the
+        // drive (one run), or at a standstill (one run per rotation).
+        for _ in 0..if a.change_at_stop { a.rotations } else { 1 } {
+            let first: f64 = rng.gen_range(-90.0..=90.0);
+            let second = loop {
+                let s: f64 = rng.gen_range(-90.0..=90.0);
+                if (s - first).abs() >= 30.0 {
+                    break s;
+                }
+            };
+            // A change run needs 15 s of data before the change and after it
+            // (after the gap, with one).
+            if at >= 15.0 && at + a.change_gap_s + 15.0 <= drive.duration_s() && a.restart_mid_drive.is_none() {
+                // With a gap, the box is turned while nothing is logged: the new
+                // mounting holds from the first sample after it.
+                let change = Change { at_s: at + a.change_gap_s, second_deg: second, reset: a.reset_at_change, turn_s: a.change_turn_s };
+                change_runs.push(run_drive(&drive, &group, base, first, Some(change), None, &cfg, &factory).map_err(anyhow::Error::msg)?);
+                change_drive_off.extend(drive_off);
             }
-        };
-        // A change run needs 15 s of data before the change and after it
-        // (after the gap, with one).
-        if half >= 15.0 && half + a.change_gap_s + 15.0 <= drive.duration_s() && a.restart_mid_drive.is_none() {
-            // With a gap, the box is turned while nothing is logged: the new
-            // mounting holds from the first sample after it.
-            let change = Change { at_s: half + a.change_gap_s, second_deg: second, reset: a.reset_at_change, turn_s: a.change_turn_s };
-            change_runs.push(run_drive(&drive, &group, base, first, Some(change), None, &cfg, &factory).map_err(anyhow::Error::msg)?);
         }
         let errs: Vec<f64> = drive_runs.iter().flat_map(|r| r.steps.iter().filter_map(|s| s.err())).collect();
         let finals: Vec<f64> = drive_runs.iter().map(|r| r.steps.last().and_then(|s| s.err()).unwrap_or(180.0)).collect();
@@ -347,7 +397,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
-    anyhow::ensure!(!runs.is_empty(), "{}: no drive has a known or reference mounting", a.data.display());
+    // Every skipped drive says why; with none evaluated, the reasons are the error.
+    anyhow::ensure!(!runs.is_empty(), "{}: no drive could be evaluated{}", a.data.display(), if skipped.is_empty() { String::new() } else { format!(" (skipped {})", skipped.join("; ")) });
 
     let all: Vec<&Run> = runs.iter().collect();
     let overall = summarise(&all);
@@ -358,6 +409,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         by_group.insert(g.clone(), summarise(&rs));
     }
     let change = summarise_change(&change_runs.iter().collect::<Vec<_>>());
+    // The same runs, timed from driving off.
+    let from_drive_off: Vec<Run> = change_runs.iter().zip(&change_drive_off).map(|(r, &t)| Run { change: r.change.map(|(_, d)| (t, d)), ..r.clone() }).collect();
     let curve = error_curve(&runs, 120.0);
     let report = Report {
         estimator: a.model.label(),
@@ -373,6 +426,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         reset_at_change: a.reset_at_change,
         change_turn_s: a.change_turn_s,
         change_gap_s: a.change_gap_s,
+        change_at_stop: a.change_at_stop.then_some(stood_on),
+        change_from_drive_off: a.change_at_stop.then(|| summarise_change(&from_drive_off.iter().collect::<Vec<_>>())),
         gyro_bias_rad_s: a.gyro_bias.clone(),
         restart_mid_drive: a.restart_mid_drive.map(|r| (r, WarmCounts::of(&runs))),
         level_from_drive_mean: a.level_from_drive_mean.then(|| WarmCounts::of(&runs)),
@@ -429,7 +484,13 @@ fn print_report(r: &Report) {
     // The errors at 5–30 s are over the runs that have an estimate by then.
     let counts: Vec<String> = r.overall.at.iter().map(|a| format!("{}/{}", a.n, a.of)).collect();
     println!("runs with an estimate at 5/10/20/30 s: {}", counts.join(" "));
-    if r.change_gap_s > 0.0 {
+    if let Some(stood) = &r.change_at_stop {
+        let mut s = stood.clone();
+        s.sort_by(f64::total_cmp);
+        let median = s.get(s.len() / 2).map_or("-".into(), |m| format!("{m:.1}"));
+        let range = s.first().zip(s.last()).map_or("-".into(), |(a, b)| format!("{a:.1}–{b:.1}"));
+        println!("the change comes in the middle of a standstill (--change-at-stop{}): the car stood on for a median {median} s after it ({range} s over {} drives)", if r.change_gap_s > 0.0 { format!(", after a {} s gap inserted there, for every run", r.change_gap_s) } else { String::new() }, s.len());
+    } else if r.change_gap_s > 0.0 {
         println!("every run loses {} s of data at half the drive (--change-gap-s): the runs above keep their mounting across the gap", r.change_gap_s);
     }
     if let Some(w) = &r.level_from_drive_mean {
@@ -459,6 +520,14 @@ fn print_report(r: &Report) {
         c.within_10s * 100.0,
         c.after_change.mae
     );
+    }
+    if let Some(c) = r.change_from_drive_off.as_ref().filter(|c| c.runs > 0) {
+        println!(
+            "the same timed from driving off (the standstill's end): back under 8° after median {} s ({:.0}% within 10 s), MAE after driving off {:.2}°",
+            fmt_opt(c.back_under_8deg.median_s),
+            c.within_10s * 100.0,
+            c.after_change.mae
+        );
     }
     println!("per drive (MAE of smoothed, mean |final error|, worst |final error|):");
     for d in &r.per_drive {

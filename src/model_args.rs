@@ -9,12 +9,14 @@ use mountnet_core::smoother::SmootherMode;
 /// Which estimator, model and smoother to run.
 #[derive(Args, Debug, Clone)]
 pub struct ModelArgs {
-    /// Estimator: mountnet or classical.
-    #[arg(long, default_value = "classical")]
-    pub estimator: EstimatorKind,
-    /// MountNet model: default (equivariant evidence network) or paper.
-    #[arg(long, default_value = "default")]
-    pub model: ModelKind,
+    /// Estimator: mountnet or classical [default: classical, or mountnet
+    /// with --model or --weights].
+    #[arg(long)]
+    pub estimator: Option<EstimatorKind>,
+    /// MountNet model: default (equivariant evidence network) or paper
+    /// (implies --estimator mountnet) [default: default].
+    #[arg(long)]
+    pub model: Option<ModelKind>,
     /// Run this weights file instead of the shipped model (implies --estimator mountnet).
     #[arg(long, value_name = "FILE")]
     pub weights: Option<PathBuf>,
@@ -92,8 +94,8 @@ impl ModelArgs {
     /// The pipeline config these options select, and the model it runs
     /// (`None` for `classical`), read once.
     pub fn resolve(&self) -> Result<(PipelineConfig, Option<mountnet_model::weights::Model>), String> {
-        let estimator = if self.weights.is_some() { EstimatorKind::Mountnet } else { self.estimator };
-        let mut cfg = PipelineConfig { estimator, model: self.model, ..PipelineConfig::default() };
+        let estimator = self.estimator_kind()?;
+        let mut cfg = PipelineConfig { estimator, model: self.model.unwrap_or_default(), ..PipelineConfig::default() };
         cfg.smoother.mode = self.smoother;
         let sm = &mut cfg.smoother;
         sm.memory_s = self.fusion_memory_s.unwrap_or(sm.memory_s);
@@ -128,12 +130,28 @@ impl ModelArgs {
         Ok((cfg, model))
     }
 
+    /// The estimator these options run: `--estimator`, else mountnet when
+    /// a model or weights file is named, else classical. A model named
+    /// for the classical estimator, which runs none, is refused.
+    fn estimator_kind(&self) -> Result<EstimatorKind, String> {
+        let wants_model = self.weights.is_some() || self.model.is_some();
+        match self.estimator {
+            Some(EstimatorKind::Classical) if wants_model => {
+                let what = self.weights.as_ref().map_or_else(|| format!("--model {}", self.model.unwrap_or_default().name()), |w| format!("--weights {}", w.display()));
+                Err(format!("{what} needs --estimator mountnet: the classical estimator runs no model"))
+            }
+            Some(e) => Ok(e),
+            None if wants_model => Ok(EstimatorKind::Mountnet),
+            None => Ok(EstimatorKind::Classical),
+        }
+    }
+
     /// A short name for reports: `classical`, `mountnet/default`, `mountnet/paper` or the weights file.
     pub fn label(&self) -> String {
-        match (&self.weights, self.estimator) {
+        match (&self.weights, self.estimator_kind()) {
             (Some(w), _) => format!("mountnet ({})", w.display()),
-            (None, EstimatorKind::Classical) => "classical".into(),
-            (None, EstimatorKind::Mountnet) => format!("mountnet/{}", self.model.name()),
+            (None, Ok(EstimatorKind::Mountnet)) => format!("mountnet/{}", self.model.unwrap_or_default().name()),
+            (None, _) => "classical".into(),
         }
     }
 }

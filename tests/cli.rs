@@ -205,6 +205,29 @@ fn estimate_reports_the_remounts_it_detected() {
 }
 
 #[test]
+fn estimate_reports_the_pull_aways_from_rest() {
+    // KITTI 0047 rolls at 3.5 m/s at its start, slowing so smoothly
+    // (−0.2 m/s²) that the motion detector calls windows of it still, and
+    // speeds up from 4 s: a speed change forward, counted. Since stop 25 the
+    // first window's still start (`pull_away_still_start_s`) is a second
+    // candidate, and the shake guard drops it: the box shook as much while
+    // "still" as after.
+    let f = recording(CLEAN);
+    let f = f.to_str().unwrap();
+    let s = String::from_utf8(mountnet(&["estimate", f]).stdout).unwrap();
+    assert!(
+        s.contains("\nevidence:   pull-aways from rest: 1 counted, 1 not (0 cut short, 0 under the least speed, 0 slowed on the way, 1 shook at rest as much as after)\n"),
+        "{s}"
+    );
+    let no_start = String::from_utf8(mountnet(&["estimate", f, "--param", "classical.pull_away_still_start_s=0"]).stdout).unwrap();
+    assert!(no_start.contains("\nevidence:   pull-aways from rest: 1 counted\n"), "{no_start}");
+    // Off, the line is not there.
+    let off = String::from_utf8(mountnet(&["estimate", f, "--param", "classical.pull_away_s=0"]).stdout).unwrap();
+    assert!(off.contains("final yaw:") && !off.contains("evidence:"), "{off}");
+    assert_clean_error(&mountnet(&["estimate", f, "--param", "classical.pull_away_sigma_deg=0"]), &["--param", "classical.pull_away_sigma_deg = 0", "above 0"]);
+}
+
+#[test]
 fn import_then_estimate_gives_the_same_numbers_as_the_csv() {
     let d = tmpdir("import");
     // Export a recording to CSV through the library's writer by way of a CLI round trip:
@@ -469,6 +492,68 @@ fn eval_change_gap_drops_data_at_half_and_is_checked() {
     }
     std::fs::remove_dir_all(&d).ok();
     std::fs::remove_dir_all(&d2).ok();
+}
+
+/// `eval --change-at-stop`: the change comes in the middle of a standstill
+/// (0029 stands from 21.2 s to 27.9 s; 0047's one standstill is at its end,
+/// so it is skipped), one change run per rotation, and a gap there is
+/// inserted, not cut out: the constant runs differ from those without it.
+#[test]
+fn eval_change_at_stop_puts_the_change_in_a_standstill() {
+    let (d, d2, d3) = (tmpdir("eval-stop"), tmpdir("eval-stop-gap"), tmpdir("eval-stop-half"));
+    let data = root().join("recordings");
+    let eval3 = |dir: &std::path::Path, extra: &[&str]| {
+        let mut args = vec!["eval", "--data", data.to_str().unwrap(), "--rotations", "3", "--seed", "7", "--no-plots", "--out", dir.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        mountnet(&args)
+    };
+    let (stop, gap) = (eval3(&d, &["--change-at-stop"]), eval3(&d2, &["--change-at-stop", "--change-gap-s", "10"]));
+    assert!(stop.status.success() && gap.status.success(), "{}", String::from_utf8_lossy(&gap.stderr));
+    let table = String::from_utf8_lossy(&gap.stdout);
+    assert!(table.contains("the change comes in the middle of a standstill (--change-at-stop, after a 10 s gap inserted there, for every run): the car stood on for a median 3.3 s after it (3.3–3.3 s over 1 drives)"), "{table}");
+    assert!(table.contains("the same timed from driving off (the standstill's end): back under 8° after median"), "{table}");
+    let (r, rg) = (eval_json(&d), eval_json(&d2));
+    assert_eq!((r["drives"].as_u64(), r["change"]["runs"].as_u64()), (Some(1), Some(3)));
+    assert!(r["skipped"][0].as_str().unwrap().contains("kitti_2011_10_03_drive_0047.mcap: no standstill of 3 s with 15 s of data before and after it (--change-at-stop)"), "{}", r["skipped"]);
+    let stood_on = r["change_at_stop"][0].as_f64().unwrap();
+    assert!((stood_on - 3.35).abs() < 0.1, "stood on {stood_on} s");
+    // The same runs timed from driving off, 3.35 s after the change: no
+    // run is back later than from the change.
+    let (from_change, from_off) = (&r["change"]["back_under_8deg"], &r["change_from_drive_off"]["back_under_8deg"]);
+    assert_eq!(r["change_from_drive_off"]["runs"].as_u64(), Some(3));
+    assert_eq!(from_change["fraction"], from_off["fraction"]);
+    if let (Some(a), Some(b)) = (from_change["mean_reached_s"].as_f64(), from_off["mean_reached_s"].as_f64()) {
+        assert!(b <= a && b >= a - stood_on - 0.01, "from the change {a} s, from driving off {b} s");
+    }
+    // The gap is inserted: the drive is 10 s longer, and its constant runs change.
+    let dur = |r: &serde_json::Value| r["per_drive"][0]["duration_s"].as_f64().unwrap();
+    assert!((dur(&rg) - dur(&r) - 10.0).abs() < 0.05, "{} {}", dur(&rg), dur(&r));
+    assert_ne!(r["overall"], rg["overall"], "the gap at the stop changed no constant run");
+    // Without the flag the change comes at half the drive, one run a drive.
+    let half = eval3(&d3, &[]);
+    assert!(half.status.success());
+    assert_eq!(eval_json(&d3)["change"]["runs"].as_u64(), Some(2));
+    assert!(eval_json(&d3)["change_at_stop"].is_null());
+    let out = eval_recordings(&d, &["--change-at-stop", "--restart-mid-drive", "cold"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--change-at-stop does not apply") && !err.contains("panicked"), "{err}");
+    // A drive without a reference speed has no standstill to find, and
+    // says so; with no drive left, the reasons are the error.
+    let nospeed = tmpdir("eval-stop-nospeed");
+    let csv = root().join("tests/fixtures/kitti_0009_cut.csv");
+    let mcap = nospeed.join("nospeed.mcap");
+    let import = mountnet(&["import", csv.to_str().unwrap(), "--out", mcap.to_str().unwrap(), "--speed-col", "", "--mount-yaw-deg", "0"]);
+    assert!(import.status.success(), "{}", String::from_utf8_lossy(&import.stderr));
+    let out = mountnet(&["eval", "--data", nospeed.to_str().unwrap(), "--change-at-stop", "--no-plots", "--out", nospeed.join("out").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("no drive could be evaluated (skipped ") && err.contains("nospeed.mcap: no reference speed to find a standstill by (--change-at-stop)") && !err.contains("panicked"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&nospeed).ok();
+    for d in [d, d2, d3] {
+        std::fs::remove_dir_all(&d).ok();
+    }
 }
 
 /// `eval --restart-mid-drive cold|warm`: the runs start at half of each

@@ -55,6 +55,25 @@ fn estimates_turn_with_the_mounting() {
     }
 }
 
+/// `--model` names a MountNet model, so it runs the MountNet estimator
+/// (until stop 25 it was ignored without `--estimator mountnet`), and a
+/// model or weights file named for the classical estimator is refused.
+#[test]
+fn a_model_named_runs_mountnet_and_a_model_for_classical_is_refused() {
+    let d = recording("kitti_2011_10_03_drive_0047.mcap");
+    let implied = mountnet(&["estimate", &d, "--model", "paper", "--json"]);
+    let explicit = mountnet(&["estimate", &d, "--estimator", "mountnet", "--model", "paper", "--json"]);
+    let classical = mountnet(&["estimate", &d, "--json"]);
+    assert!(implied.status.success() && explicit.status.success() && classical.status.success());
+    assert_eq!(implied.stdout, explicit.stdout, "--model paper alone is not the paper model");
+    assert_ne!(implied.stdout, classical.stdout, "--model paper alone ran the classical estimator");
+    for (args, what) in [(&["--model", "paper"][..], "--model paper"), (&["--weights", "models/none.safetensors"][..], "--weights models/none.safetensors")] {
+        let out = mountnet(&[&["estimate", &d, "--estimator", "classical"][..], args].concat());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(&format!("{what} needs --estimator mountnet: the classical estimator runs no model")) && !err.contains("panicked"), "{err}");
+    }
+}
+
 #[test]
 fn bad_weights_files_fail_with_one_clear_line() {
     let d = tmpdir("badweights");

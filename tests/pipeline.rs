@@ -92,14 +92,22 @@ fn process_pipeline_equals_in_process_estimate_with_classical_params() {
 /// `[params.motion]` reaches the infer node: with the yaw-rate bias learner's
 /// mode off, the processes equal `mountnet estimate --param
 /// motion.yaw_bias_mode_s=0` and differ from the default run; and the infer
-/// node's last log line says what bias it learned.
+/// node's last log line says what bias it learned and what became of the
+/// pull-aways from rest.
 #[test]
 fn process_pipeline_equals_in_process_estimate_with_motion_params() {
     let _lock = pipeline_lock();
     let extra = "\n[params.motion]\nyaw_bias_mode_s = 0.0\n";
     assert_pipeline_config_reaches_the_nodes(DRIVES[0], extra, &["--param", "motion.yaw_bias_mode_s=0"], &[], "the [params.motion] key");
     let (_, log) = run_to_end(DRIVES[0], 0.0);
-    assert!(log.lines().any(|l| l.starts_with("[infer] infer: yaw-rate bias +0.00") && l.ends_with("learned from the most common yaw rate")), "{log}");
+    // ... and, since stop 24, what became of the pull-aways from rest
+    // (this drive rolls smoothly at its start, then speeds up from 4 s; the
+    // still start of its first window is dropped by the shake guard).
+    assert!(
+        log.lines().any(|l| l.starts_with("[infer] infer: yaw-rate bias +0.00")
+            && l.ends_with("learned from the most common yaw rate; pull-aways from rest: 1 counted, 1 not (0 cut short, 0 under the least speed, 0 slowed on the way, 1 shook at rest as much as after)")),
+        "{log}"
+    );
     let (_, log) = run_to_end_with(DRIVES[0], 0.0, extra);
     assert!(log.contains("infer: no yaw-rate bias learned"), "{log}");
 }

@@ -121,6 +121,10 @@ fn bench(c: &mut Criterion) {
     let mut no_tilt = cfg.clone();
     no_tilt.classical.kinematic_tilt_ridge_s = 0.0;
     g.bench_function("kitti_0047_no_levelling_error_fit", |b| b.iter(|| run_infer_smoother(&no_tilt, &level, &mut raw, &mut out)));
+    // The same without the pull-away from rest (stop 24).
+    let mut no_pull = cfg.clone();
+    no_pull.classical.pull_away_s = 0.0;
+    g.bench_function("kitti_0047_no_pull_away", |b| b.iter(|| run_infer_smoother(&no_pull, &level, &mut raw, &mut out)));
     g.finish();
 }
 

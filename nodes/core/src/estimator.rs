@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::box_turn::BoxTurn;
 use crate::convention::wrap_pi;
 use crate::preprocess::OUTPUT_RATE_HZ;
-use crate::window::{moving_average, Window, WINDOW_LEN};
+use crate::window::{moving_average, Motion, MotionConfig, Window, CHANNELS, WINDOW_LEN};
 
 /// What an estimator says after one window.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -38,6 +38,16 @@ pub trait Estimator: Send {
     fn update(&mut self, window: &Window, moving: bool) -> Evidence;
     /// Forget everything learned (alignment reset).
     fn reset(&mut self);
+    /// What the estimator has to say about the drive so far, for the last
+    /// log line and `mountnet estimate` (none by default).
+    fn report(&self) -> Option<String> {
+        None
+    }
+    /// The motion detector's thresholds that tell `moving`, for an
+    /// estimator that also tests part of a window by them (the classical
+    /// estimator's still start, [`ClassicalConfig::pull_away_still_start_s`]).
+    /// The inference stage passes its own; nothing by default.
+    fn use_motion(&mut self, _motion: &MotionConfig) {}
 }
 
 /// Parameters of [`Classical`].
@@ -111,8 +121,9 @@ pub struct ClassicalConfig {
     /// evidence off (on the training and validation drives it did not
     /// improve the eval; see the README).
     pub vertical_correlation_steps: f64,
-    /// Without turn evidence, the axis is given a sign only when the vertical
-    /// evidence's vote (its component along the axis over its σ) exceeds this.
+    /// Without turn evidence, the axis is given a sign only when the vote of
+    /// the vertical and pull-away evidence (each one's component along the
+    /// axis over its σ) exceeds this.
     pub vertical_min_vote: f64,
     /// Which statistics give the estimate: `turns` (the turn, straight-axis
     /// and vertical statistics above), `kinematic` (a least-squares fit of
@@ -187,9 +198,43 @@ pub struct ClassicalConfig {
     /// ... seconds above [`crate::box_turn::SPIN_RAD_S`] at most (a longer
     /// turn is the car's) ...
     pub box_turn_max_s: f64,
+    /// ... or at most this, seconds, for a rotation that starts while the
+    /// car stands (the last window was still, and the car has not driven
+    /// off since): a standing car cannot turn, so a slow, careful re-mount
+    /// is a box turn too. It must still feel less force than a car's turn
+    /// would. Default 20 s; at most `box_turn_max_s` is the same as off.
+    pub box_turn_max_at_rest_s: f64,
     /// ... and the share of the least velocity change a car's turn would
     /// have that a box turn may have at most.
     pub box_turn_force_ratio: f64,
+    /// Pulling away from rest: after a window the motion detector calls
+    /// still, the horizontal force of the first this many seconds of driving
+    /// is integrated, turned with the yaw the car turns meanwhile, into the
+    /// velocity the car then has in the box's frame, which points forward,
+    /// sign included, without any turn (0 = off). It is counted 5.5 s after
+    /// the start (a window and a step), if the car is still moving then.
+    /// The guards are in the README ("Pulling away from rest"); a car
+    /// that backs out of a parking space for good gives the opposite sign.
+    pub pull_away_s: f64,
+    /// ... it counts when that velocity is at least this, m/s (a creep of
+    /// a few cm/s says nothing), and the speed did not fall under half its
+    /// peak on the way ...
+    pub pull_away_min_speed_m_s: f64,
+    /// ... if the box shook at rest (the vertical force's deviation) at
+    /// most this share of what it shook while pulling away ...
+    pub pull_away_max_shake_ratio: f64,
+    /// ... and each counts as a direction with this 1-σ, degrees.
+    pub pull_away_sigma_deg: f64,
+    /// A pull-away from a shorter standstill: when the first window after a
+    /// gap in the data (or at the start) is moving, its first this many
+    /// seconds or more may stand for the still window, if they pass the
+    /// motion detector's thresholds as still (`Motion::is_still`, on the
+    /// samples as they are: `motion.lowpass_s` does not apply; the defaults
+    /// until [`Estimator::use_motion`]); the pull-away then starts where they end: the
+    /// box was just switched on, and the car drives off within 5 s. Default
+    /// 2 s (0 = off; at most 4.5 s); see the README ("A re-mount while the
+    /// car stands").
+    pub pull_away_still_start_s: f64,
 }
 
 /// Most restarted statistics of [`ClassicalConfig::change_restarts`].
@@ -204,8 +249,13 @@ impl ClassicalConfig {
     /// Check the values: a one-line error naming the key (`classical.…`),
     /// its value and what it must be.
     pub fn check(&self) -> Result<(), String> {
-        let positive =
-            [("memory_s", self.memory_s), ("correlation_samples", self.correlation_samples), ("kinematic_segment_s", self.kinematic_segment_s), ("confidence_sigma_deg", self.confidence_sigma_deg)];
+        let positive = [
+            ("memory_s", self.memory_s),
+            ("correlation_samples", self.correlation_samples),
+            ("kinematic_segment_s", self.kinematic_segment_s),
+            ("confidence_sigma_deg", self.confidence_sigma_deg),
+            ("pull_away_sigma_deg", self.pull_away_sigma_deg),
+        ];
         let non_negative = [
             ("change_memory_s", self.change_memory_s),
             ("change_restart_s", self.change_restart_s),
@@ -229,7 +279,12 @@ impl ClassicalConfig {
             ("turns_alone_min_turning_s", self.turns_alone_min_turning_s),
             ("box_turn_deg", self.box_turn_deg),
             ("box_turn_max_s", self.box_turn_max_s),
+            ("box_turn_max_at_rest_s", self.box_turn_max_at_rest_s),
             ("box_turn_force_ratio", self.box_turn_force_ratio),
+            ("pull_away_s", self.pull_away_s),
+            ("pull_away_min_speed_m_s", self.pull_away_min_speed_m_s),
+            ("pull_away_max_shake_ratio", self.pull_away_max_shake_ratio),
+            ("pull_away_still_start_s", self.pull_away_still_start_s),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -243,6 +298,10 @@ impl ClassicalConfig {
         }
         if !(1..=MAX_RESTARTS as u32).contains(&self.change_restarts) {
             return Err(format!("classical.change_restarts = {}: must be from 1 to {MAX_RESTARTS}", self.change_restarts));
+        }
+        let still_max_s = (WINDOW_LEN - crate::window::STEP_LEN) as f64 / OUTPUT_RATE_HZ;
+        if self.pull_away_still_start_s > still_max_s {
+            return Err(format!("classical.pull_away_still_start_s = {}: must be from 0 (off) to {still_max_s} s (a window less a step)", self.pull_away_still_start_s));
         }
         if !(self.lowpass_s.is_finite() && (0.0..=WINDOW_LEN as f64 / OUTPUT_RATE_HZ).contains(&self.lowpass_s)) {
             return Err(format!("classical.lowpass_s = {}: must be from 0 (off) to {} s (one window)", self.lowpass_s, WINDOW_LEN as f64 / OUTPUT_RATE_HZ));
@@ -303,7 +362,13 @@ impl Default for ClassicalConfig {
             turns_alone_min_turning_s: 15.0,
             box_turn_deg: 15.0,
             box_turn_max_s: 2.0,
+            box_turn_max_at_rest_s: 20.0,
             box_turn_force_ratio: 0.4,
+            pull_away_s: 3.0,
+            pull_away_min_speed_m_s: 1.0,
+            pull_away_max_shake_ratio: 0.5,
+            pull_away_sigma_deg: 8.0,
+            pull_away_still_start_s: 2.0,
         }
     }
 }
@@ -327,6 +392,10 @@ struct Stats {
     vm: [f64; 3],
     /// The kinematic least-squares statistics.
     kin: Kinematic,
+    /// Pulling away from rest ([`ClassicalConfig::pull_away_s`]): Σ of the
+    /// events' unit velocity vectors, and their count.
+    pull: [f64; 2],
+    pull_n: f64,
 }
 
 impl Stats {
@@ -339,6 +408,10 @@ impl Stats {
         }
         self.n_s *= lambda;
         self.n_t *= lambda;
+        self.pull_n *= lambda;
+        for v in &mut self.pull {
+            *v *= lambda;
+        }
         self.kin.forget(lambda);
         // The step's vertical evidence, and its outer product: the
         // band-passed signals are correlated over seconds, so the variance is
@@ -377,7 +450,7 @@ impl Stats {
     /// counter-clockwise; see [`Kinematic::rotate`]): after a box turn the
     /// vehicle's axes lie that much further round in the box's frame.
     fn rotate(&mut self, angle: f64) {
-        for v in [&mut self.c, &mut self.s1, &mut self.v] {
+        for v in [&mut self.c, &mut self.s1, &mut self.v, &mut self.pull] {
             *v = rotate_vec(*v, angle);
         }
         for q in [&mut self.m, &mut self.s2, &mut self.vm] {
@@ -409,6 +482,31 @@ impl Stats {
             return None;
         }
         direction_estimate(self.v, self.vm, cfg.vertical_correlation_steps).map(|(right, var)| (wrap_pi(right + std::f64::consts::FRAC_PI_2), var))
+    }
+
+    /// Count one pull-away: the car's velocity in the box's frame a few
+    /// seconds after it left a standstill ([`PullAway`]); not zero.
+    fn add_pull_away(&mut self, v: [f64; 2]) {
+        let len = v[0].hypot(v[1]);
+        self.pull[0] += v[0] / len;
+        self.pull[1] += v[1] / len;
+        self.pull_n += 1.0;
+    }
+
+    /// The pull-away estimate: forward angle and its variance (rad²).
+    ///
+    /// A car that starts from rest moves forward, so its velocity after the
+    /// first seconds points along its forward axis: the mean direction of
+    /// the events, each with the σ of [`ClassicalConfig::pull_away_sigma_deg`].
+    /// Events that disagree (a car that backed out of a parking space, then
+    /// drove off) shorten the mean vector R̄, and the variance σ²/(n·R̄²)
+    /// grows with it. None without an event.
+    fn pull_estimate(&self, cfg: &ClassicalConfig) -> Option<(f64, f64)> {
+        let len2 = self.pull[0] * self.pull[0] + self.pull[1] * self.pull[1];
+        if self.pull_n < 0.5 || len2 < 1e-6 {
+            return None;
+        }
+        Some((self.pull[1].atan2(self.pull[0]), cfg.pull_away_sigma_deg.to_radians().powi(2) * self.pull_n / len2))
     }
 
     /// The straight-driving axis (mod π) and its variance (rad²).
@@ -475,9 +573,10 @@ impl Stats {
     fn turns_estimate(&self, cfg: &ClassicalConfig, min_turning_s: f64) -> Option<(f64, f64, f64)> {
         let turn = self.turn_estimate(cfg, min_turning_s).filter(|(_, var)| var.sqrt() <= cfg.min_turn_sigma_deg.to_radians());
         let vertical = self.vertical_estimate(cfg);
+        let pull = self.pull_estimate(cfg);
         let Some((axis, var_a)) = self.axis_estimate(cfg) else { return turn.map(|(psi, var)| (psi, var, f64::INFINITY)) };
         let vote = |e: Option<(f64, f64)>| e.map_or(0.0, |(psi, var)| wrap_pi(psi - axis).cos() / var.sqrt().max(1e-6));
-        let z = vote(turn) + vote(vertical);
+        let z = vote(turn) + vote(vertical) + vote(pull);
         if turn.is_none() && z.abs() < cfg.vertical_min_vote {
             return None;
         }
@@ -485,7 +584,7 @@ impl Stats {
         // The signed estimates that agree with the chosen sign sharpen the
         // axis; one that the vote overruled is no use.
         let agrees = |e: &(f64, f64)| wrap_pi(e.0 - cand).abs() <= std::f64::consts::FRAC_PI_2;
-        let (psi, var) = [turn, vertical].into_iter().flatten().filter(agrees).fold((cand, var_a), fuse);
+        let (psi, var) = [turn, vertical, pull].into_iter().flatten().filter(agrees).fold((cand, var_a), fuse);
         Some((psi, var, z.abs()))
     }
 }
@@ -972,6 +1071,164 @@ pub struct Classical {
     /// a box turn brings them back (its samples, in a frame that was
     /// turning, are no evidence) before turning them.
     before_spin: Option<Snapshot>,
+    /// The segment and mean horizontal force of the last window the motion
+    /// detector called still, until the car moves ([`PullAway`]).
+    rest: Option<(u32, Rest)>,
+    /// The pull-away being followed, if the car left a standstill less than
+    /// [`ClassicalConfig::pull_away_s`] ago.
+    pull: Option<(u32, PullAway)>,
+    /// What became of the pull-aways so far.
+    pull_aways: PullAways,
+    /// The current fast rotation began while the car stood
+    /// ([`ClassicalConfig::box_turn_max_at_rest_s`]).
+    spin_at_rest: bool,
+    /// The motion detector's thresholds, for the still start
+    /// ([`Estimator::use_motion`]).
+    motion: MotionConfig,
+}
+
+/// A still window, as a pull-away after it needs it ([`PullAway`]).
+#[derive(Clone, Copy, Debug, Default)]
+struct Rest {
+    /// Mean levelled horizontal force, m/s²: the levelling's residual tilt.
+    force: [f64; 2],
+    /// Standard deviation of the vertical force, m/s²: how much the box
+    /// shakes at rest (sensor noise, an idling engine).
+    shake: f64,
+}
+
+impl Rest {
+    fn of(w: &Window) -> Rest {
+        Rest::of_samples(&w.data)
+    }
+
+    fn of_samples(data: &[[f32; CHANNELS]]) -> Rest {
+        let n = data.len().max(1) as f64;
+        let [x, y, z, zz] = data.iter().fold([0.0; 4], |[x, y, z, zz], s| {
+            let az = s[2] as f64;
+            [x + s[0] as f64, y + s[1] as f64, z + az, zz + az * az]
+        });
+        Rest { force: [x / n, y / n], shake: (zz / n - (z / n).powi(2)).max(0.0).sqrt() }
+    }
+
+    /// The still start of a moving window that opens a segment
+    /// ([`ClassicalConfig::pull_away_still_start_s`]): the longest run of
+    /// its first samples, `min_s` at least, that the motion detector's
+    /// thresholds call still ([`Motion::is_still`]: the force's mean too, or
+    /// a steady acceleration would pass), and how many samples it holds.
+    fn still_start(w: &Window, min_s: f64, still: &MotionConfig) -> Option<(Rest, usize)> {
+        let least = ((min_s * OUTPUT_RATE_HZ).round() as usize).max(2);
+        if min_s <= 0.0 || w.new_samples < WINDOW_LEN || least >= WINDOW_LEN {
+            return None;
+        }
+        let k = (least..WINDOW_LEN).rev().find(|&k| Motion::of_samples(&w.data[..k]).is_still(still))?;
+        Some((Rest::of_samples(&w.data[..k]), k))
+    }
+}
+
+/// The car's velocity in the box's frame since it left a standstill
+/// ([`ClassicalConfig::pull_away_s`]), from the levelled samples alone.
+///
+/// At rest the levelled horizontal force is the levelling's residual tilt,
+/// which is taken off. The rest integrates into the velocity in the frame
+/// the box had at the start, V = ∫ R(ψ)·(a_h − a_rest) dt, ψ the yaw turned
+/// since; in the box's frame now it is R(−ψ)·V. A car does not slide
+/// sideways, so that points forward while it drives forward, in a turn too.
+///
+/// Four things look like a standstill followed by driving off and are not
+/// counted ([`PullAway::counts`]): a creep (the speed stays under
+/// [`ClassicalConfig::pull_away_min_speed_m_s`]); a manoeuvre, such as
+/// backing out of a parking space and then driving forward (the speed falls
+/// under half its peak on the way); a car that cruised so smoothly that the
+/// motion detector called it still, then braked or sped up (it shook as
+/// much "at rest" as after, [`ClassicalConfig::pull_away_max_shake_ratio`]);
+/// and a knock that steps the levelled force of a standing car (the car is
+/// still again before the pull-away is confirmed, in
+/// [`Classical::follow_pull_away`]).
+#[derive(Clone, Copy, Debug, Default)]
+struct PullAway {
+    rest: Rest,
+    v: [f64; 2],
+    psi: f64,
+    samples: usize,
+    /// Peak speed so far, and whether the speed fell under half of it
+    /// after reaching the least speed.
+    peak: f64,
+    slowed: bool,
+    /// Σ a_z, Σ a_z² of the samples integrated.
+    z: [f64; 2],
+    /// The velocity in the box's frame after `pull_away_s`, m/s.
+    end: [f64; 2],
+}
+
+impl PullAway {
+    /// One levelled sample; `min_speed` is
+    /// [`ClassicalConfig::pull_away_min_speed_m_s`].
+    fn push(&mut self, s: &[f32; 6], min_speed: f64) {
+        const DT: f64 = 1.0 / OUTPUT_RATE_HZ;
+        self.psi += s[5] as f64 * DT;
+        let a = rotate_vec([s[0] as f64 - self.rest.force[0], s[1] as f64 - self.rest.force[1]], self.psi);
+        self.v[0] += a[0] * DT;
+        self.v[1] += a[1] * DT;
+        let speed = self.v[0].hypot(self.v[1]);
+        self.slowed |= self.peak >= min_speed && speed < 0.5 * self.peak;
+        self.peak = self.peak.max(speed);
+        let az = s[2] as f64;
+        self.z[0] += az;
+        self.z[1] += az * az;
+        self.samples += 1;
+    }
+
+    /// The velocity in the box's frame after `pull_away_s`, m/s, if the
+    /// pull-away counts (see [`PullAway`]); the speed and the shake are
+    /// followed until it is confirmed, a window and a step after its start.
+    /// Tallies the outcome in `tally`.
+    fn counts(&self, cfg: &ClassicalConfig, tally: &mut PullAways) -> Option<[f64; 2]> {
+        let v = self.end;
+        let n = self.samples.max(1) as f64;
+        let shake = (self.z[1] / n - (self.z[0] / n).powi(2)).max(0.0).sqrt();
+        let speed = v[0].hypot(v[1]);
+        let dropped = if self.slowed {
+            &mut tally.slowed
+        } else if !(speed >= cfg.pull_away_min_speed_m_s && speed > 0.0) {
+            &mut tally.creeps
+        } else if self.rest.shake > cfg.pull_away_max_shake_ratio * shake {
+            &mut tally.shook
+        } else {
+            tally.counted += 1;
+            return Some(v);
+        };
+        *dropped += 1;
+        None
+    }
+}
+
+/// What became of the pull-aways from rest ([`ClassicalConfig::pull_away_s`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PullAways {
+    /// Counted in the statistics.
+    pub counted: u32,
+    /// Ended before they were confirmed: the car stood still again, or a
+    /// gap or a box turn came first.
+    pub cut_short: u32,
+    /// Under [`ClassicalConfig::pull_away_min_speed_m_s`].
+    pub creeps: u32,
+    /// The speed fell under half its peak on the way (a manoeuvre).
+    pub slowed: u32,
+    /// The box shook at rest as much as while driving off
+    /// ([`ClassicalConfig::pull_away_max_shake_ratio`]).
+    pub shook: u32,
+}
+
+impl std::fmt::Display for PullAways {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let dropped = self.cut_short + self.creeps + self.slowed + self.shook;
+        write!(f, "pull-aways from rest: {} counted", self.counted)?;
+        if dropped > 0 {
+            write!(f, ", {dropped} not ({} cut short, {} under the least speed, {} slowed on the way, {} shook at rest as much as after)", self.cut_short, self.creeps, self.slowed, self.shook)?;
+        }
+        Ok(())
+    }
 }
 
 /// A box turn is told from a car's by the velocity change along the lateral
@@ -1074,6 +1331,11 @@ impl Classical {
             kin: (cfg.method != ClassicalMethod::Turns).then(|| KinematicParams::of(&cfg)),
             box_turn: BoxTurn::default(),
             before_spin: None,
+            rest: None,
+            pull: None,
+            pull_aways: PullAways::default(),
+            spin_at_rest: false,
+            motion: MotionConfig::default(),
         }
     }
 
@@ -1089,10 +1351,12 @@ impl Classical {
         let mut turned = None;
         for (i, s) in window.fresh().iter().enumerate() {
             let was_spinning = self.box_turn.spinning();
-            let spin = self.box_turn.push(s[0] as f64, s[1] as f64, s[5] as f64, self.cfg.box_turn_max_s);
+            let max_s = if self.spin_at_rest { self.cfg.box_turn_max_s.max(self.cfg.box_turn_max_at_rest_s) } else { self.cfg.box_turn_max_s };
+            let spin = self.box_turn.push(s[0] as f64, s[1] as f64, s[5] as f64, max_s);
             if !was_spinning && self.box_turn.spinning() {
                 // This window's samples are not in the statistics yet.
                 self.before_spin = Some(Snapshot { long: self.long.clone(), short: self.short.stats.clone(), restarts: self.restarts.clone().map(|c| c.stats) });
+                self.spin_at_rest = self.standing(window.segment);
             }
             let Some(spin) = spin else { continue };
             let Some(before) = self.before_spin.take() else { continue };
@@ -1131,6 +1395,17 @@ impl Classical {
         self.changes
     }
 
+    /// What became of the pull-aways from rest so far.
+    pub fn pull_aways(&self) -> PullAways {
+        self.pull_aways
+    }
+
+    /// Whether the car stands in data segment `seg`: the last window was
+    /// still, or the car has not reached the least pull-away speed since.
+    fn standing(&self, seg: u32) -> bool {
+        self.rest.is_some_and(|(s, _)| s == seg) || self.pull.is_some_and(|(s, p)| s == seg && p.peak < self.cfg.pull_away_min_speed_m_s)
+    }
+
     /// The restarted candidates in use, youngest first.
     fn restarts_youngest_first(&mut self) -> impl Iterator<Item = &mut Candidate> {
         let k = self.cfg.change_restarts as usize;
@@ -1164,6 +1439,73 @@ impl Classical {
         let Some(last) = last.filter(|l| l.segment != window.segment && self.cfg.gap_restart_s > 0.0) else { return };
         if last.gap_before(window) >= self.cfg.gap_restart_s {
             self.restart_oldest(true);
+        }
+    }
+
+    /// Follow a pull-away from rest ([`ClassicalConfig::pull_away_s`]):
+    /// remember a still window's force, integrate the samples of the
+    /// moving windows after it, and once the car has driven
+    /// `pull_away_s`, count its velocity in every set of statistics. A
+    /// gap, a box turn or a new standstill ends the pull-away uncounted.
+    fn follow_pull_away(&mut self, window: &Window, moving: bool, turned: bool) {
+        let seg = window.segment;
+        if !moving || self.pull.is_some_and(|(s, _)| s != seg) || turned {
+            self.pull_aways.cut_short += u32::from(self.pull.take().is_some());
+        }
+        if !moving {
+            // Kept with the pull-away off too: a box turn at rest needs it.
+            self.rest = Some((seg, Rest::of(window)));
+            return;
+        }
+        if turned {
+            // The force at rest was felt in the box's old frame.
+            self.rest = None;
+            return;
+        }
+        if self.cfg.pull_away_s <= 0.0 {
+            self.rest = None;
+            return;
+        }
+        // The samples to integrate: the fresh ones, or after a still start.
+        let mut from = WINDOW_LEN - window.new_samples;
+        if self.pull.is_none() && !self.rest.is_some_and(|(s, _)| s == seg) {
+            if let Some((rest, k)) = Rest::still_start(window, self.cfg.pull_away_still_start_s, &self.motion) {
+                self.rest = Some((seg, rest));
+                from = k;
+            }
+        }
+        if self.pull.is_none() {
+            if let Some((s, rest)) = self.rest.take().filter(|&(s, _)| s == seg) {
+                self.pull = Some((s, PullAway { rest, ..PullAway::default() }));
+            }
+        }
+        let Some((_, mut p)) = self.pull else { return };
+        let need = (self.cfg.pull_away_s * OUTPUT_RATE_HZ).round().max(1.0) as usize;
+        // A step in the levelled force (the box knocked or turned while the
+        // car stands) also looks like motion while it is in the window; a
+        // car that drove off is still moving a window and a step later.
+        let confirm = need.max(WINDOW_LEN + crate::window::STEP_LEN);
+        for s in &window.data[from..] {
+            p.push(s, self.cfg.pull_away_min_speed_m_s);
+            if p.samples == need {
+                p.end = rotate_vec(p.v, -p.psi);
+            }
+            if p.samples >= confirm {
+                break;
+            }
+        }
+        if p.samples < confirm {
+            self.pull = Some((seg, p));
+            return;
+        }
+        self.pull = None;
+        let Some(v) = p.counts(&self.cfg, &mut self.pull_aways) else { return };
+        self.long.add_pull_away(v);
+        if self.short.active {
+            self.short.stats.add_pull_away(v);
+        }
+        for c in self.restarts.iter_mut().filter(|c| c.active) {
+            c.stats.add_pull_away(v);
         }
     }
 
@@ -1233,7 +1575,10 @@ impl Estimator for Classical {
             for c in self.restarts.iter_mut().filter(|c| c.active) {
                 add(&mut c.stats, cfg.memory_s);
             }
+            self.follow_pull_away(window, true, turned.is_some());
             remount |= self.check_change();
+        } else {
+            self.follow_pull_away(window, false, false);
         }
         match self.estimate() {
             Some((psi, var)) => {
@@ -1245,8 +1590,18 @@ impl Estimator for Classical {
         }
     }
 
+    fn use_motion(&mut self, motion: &MotionConfig) {
+        self.motion = *motion;
+    }
+
     fn reset(&mut self) {
-        *self = Classical::new(self.cfg);
+        // The tally is about the drive, not the alignment, and the
+        // thresholds are the stage's.
+        *self = Classical { pull_aways: self.pull_aways, motion: self.motion, ..Classical::new(self.cfg) };
+    }
+
+    fn report(&self) -> Option<String> {
+        (self.cfg.pull_away_s > 0.0).then(|| self.pull_aways.to_string())
     }
 }
 

@@ -354,7 +354,8 @@ pub struct InferStage {
 
 impl InferStage {
     /// A stage around `estimator`.
-    pub fn new(estimator: Box<dyn Estimator>, motion: MotionConfig) -> Self {
+    pub fn new(mut estimator: Box<dyn Estimator>, motion: MotionConfig) -> Self {
+        estimator.use_motion(&motion);
         InferStage { windower: Windower::new(), estimator, motion, bias: YawRateBias::default(), unbiased: Window::default(), seq: 0, remounts: Remounts::default() }
     }
 
@@ -367,6 +368,11 @@ impl InferStage {
     /// The estimator's name.
     pub fn estimator_name(&self) -> &'static str {
         self.estimator.name()
+    }
+
+    /// What the estimator has to say about the drive ([`Estimator::report`]).
+    pub fn estimator_report(&self) -> Option<String> {
+        self.estimator.report()
     }
 
     /// The re-mounts the estimator declared so far (a reset command does
@@ -394,10 +400,8 @@ impl Stage for InferStage {
         let bias = self.motion.learns_yaw_bias().then(|| self.bias.to_string());
         // The last log line's clock is the pipeline's: t = 0 is its epoch.
         let remounts = (self.remounts.count > 0).then(|| format!("re-mounts: {}", self.remounts.describe(0)));
-        match (bias, remounts) {
-            (Some(b), Some(r)) => Some(format!("{b}; {r}")),
-            (b, r) => b.or(r),
-        }
+        let parts: Vec<String> = [bias, remounts, self.estimator.report()].into_iter().flatten().collect();
+        (!parts.is_empty()).then(|| parts.join("; "))
     }
 
     fn push(&mut self, s: &LevelSample, out: &mut Vec<RawYaw>) {
@@ -490,6 +494,11 @@ impl Pipeline {
         self.infer.estimator_name()
     }
 
+    /// What the estimator has to say about the drive ([`Estimator::report`]).
+    pub fn estimator_report(&self) -> Option<String> {
+        self.infer.estimator_report()
+    }
+
     /// The re-mounts the estimator declared ([`InferStage::remounts`]).
     pub fn remounts(&self) -> Remounts {
         self.infer.remounts()
@@ -574,6 +583,30 @@ mod tests {
         assert!(!seen.is_empty());
         assert_eq!(seen[0], (153.0, 252.0, crate::window::WINDOW_LEN), "the first window after the reset");
         assert!(seen.iter().all(|&(oldest, _, _)| oldest >= 153.0), "{seen:?}");
+    }
+
+    /// Keeps the motion thresholds the stage hands it.
+    struct MotionSeen(std::sync::Arc<std::sync::Mutex<Option<MotionConfig>>>);
+
+    impl Estimator for MotionSeen {
+        fn name(&self) -> &'static str {
+            "motion-seen"
+        }
+        fn update(&mut self, _w: &Window, _moving: bool) -> Evidence {
+            Evidence::default()
+        }
+        fn reset(&mut self) {}
+        fn use_motion(&mut self, motion: &MotionConfig) {
+            *self.0.lock().unwrap() = Some(*motion);
+        }
+    }
+
+    #[test]
+    fn the_stage_hands_its_motion_thresholds_to_the_estimator() {
+        let seen = std::sync::Arc::new(std::sync::Mutex::new(None));
+        let motion = MotionConfig { gyro_rms_rad_s: 0.05, acc_h_std_m_s2: 0.3, ..MotionConfig::default() };
+        let _stage = InferStage::new(Box::new(MotionSeen(seen.clone())), motion);
+        assert_eq!(*seen.lock().unwrap(), Some(motion));
     }
 
     #[test]

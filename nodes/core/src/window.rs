@@ -239,7 +239,7 @@ impl Motion {
     }
 
     /// The statistics of a run of samples.
-    fn of_samples(data: &[[f32; CHANNELS]]) -> Motion {
+    pub(crate) fn of_samples(data: &[[f32; CHANNELS]]) -> Motion {
         let n = data.len().max(1) as f64;
         let (mut g2, mut sx, mut sy, mut sxx, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0);
         let mut sg = [0.0f64; 3];

@@ -6,7 +6,7 @@
 use candle_core::{Device, Tensor};
 use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator, Evidence};
 use mountnet_core::pipeline::MountnetConfig;
-use mountnet_core::window::{Window, CHANNELS, WINDOW_LEN};
+use mountnet_core::window::{MotionConfig, Window, CHANNELS, WINDOW_LEN};
 
 use crate::fast::FastEquiNet;
 use crate::features::{equivariant_input, paper_input, BASIS_ROWS, INV_CHANNELS};
@@ -334,6 +334,16 @@ impl Estimator for MountnetEstimator {
         }
         if let Some(c) = self.classical.as_mut() {
             c.reset();
+        }
+    }
+
+    fn report(&self) -> Option<String> {
+        self.classical.as_ref().and_then(|c| c.report())
+    }
+
+    fn use_motion(&mut self, motion: &MotionConfig) {
+        if let Some(c) = self.classical.as_mut() {
+            c.use_motion(motion);
         }
     }
 }
