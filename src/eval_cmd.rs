@@ -7,7 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use mountnet_core::convention::{angle_diff_deg, mean_specific_force};
-use mountnet_core::eval::{error_curve, fnv1a, run_drive, Change, summarise, summarise_change, ChangeSummary, Run, Summary};
+use mountnet_core::eval::{error_curve, fnv1a, run_drive, Change, summarise, summarise_change, ChangeSummary, Run, Summary, TraceStep};
 use mountnet_core::level::{LevelState, WarmStart};
 use mountnet_core::drive::Drive;
 use mountnet_core::pipeline::{level_save_due, PipelineConfig};
@@ -20,7 +20,8 @@ use crate::estimate::load_drive;
 
 /// Evaluate an estimator with the paper's protocol: every drive of DIR with a
 /// known or reference mounting gets K seeded rotations in [−90°, 90°] and a
-/// mid-drive change; prints Table 1, writes JSON and PNG plots.
+/// mid-drive change; prints Table 1, and again timed from driving off (by
+/// the reference speed, for drives that have one), writes JSON and PNG plots.
 #[derive(Args, Debug)]
 pub struct EvalArgs {
     /// Folder of drives (CSV or MCAP, searched recursively; a manifest.json gives mountings).
@@ -133,6 +134,8 @@ struct Report {
     skipped: Vec<String>,
     overall: Summary,
     by_group: BTreeMap<String, Summary>,
+    /// The same runs timed from driving off, for drives with a reference speed.
+    from_drive_off: Option<DriveOff>,
     change: ChangeSummary,
     /// Whether the change runs reset the alignment at the change (`--reset-at-change`).
     reset_at_change: bool,
@@ -156,6 +159,54 @@ struct Report {
     level_from_drive_mean: Option<WarmCounts>,
     per_drive: Vec<DriveRow>,
     error_curve: Vec<mountnet_core::eval::AtTime>,
+}
+
+/// The constant runs timed from driving off ([`Drive::drive_off_s`]): a
+/// box cannot know its yaw while the car idles, so this is the same table
+/// with the idle at the start of a drive left out.
+#[derive(Serialize)]
+struct DriveOff {
+    /// Runs timed (those of drives with a reference speed and a drive-off).
+    runs: usize,
+    /// Of all the constant runs.
+    of: usize,
+    /// For each drive that starts standing, how long it stood, seconds.
+    standing_start_s: Vec<f64>,
+    /// The drives left out, and why.
+    left_out: Vec<String>,
+    overall: Summary,
+    by_group: BTreeMap<String, Summary>,
+}
+
+impl DriveOff {
+    /// Summarise `runs`, each timed from its drive's drive-off in `drive_off`
+    /// (`None`: left out).
+    fn of(runs: &[Run], drive_off: &[Option<f64>], standing_start_s: Vec<f64>, left_out: Vec<String>) -> Option<DriveOff> {
+        let timed: Vec<Run> = runs.iter().zip(drive_off).filter_map(|(r, t)| t.map(|t| timed_from(r, t))).collect();
+        if timed.is_empty() {
+            return None;
+        }
+        let (overall, by_group) = summarise_by_group(&timed);
+        Some(DriveOff { runs: timed.len(), of: runs.len(), standing_start_s, left_out, overall, by_group })
+    }
+}
+
+/// `run` from `t_s` on, its times counted from there.
+fn timed_from(run: &Run, t_s: f64) -> Run {
+    let steps = run.steps.iter().filter(|s| s.t_s >= t_s - 1e-9).map(|s| TraceStep { t_s: s.t_s - t_s, ..*s }).collect();
+    Run { drive: run.drive.clone(), group: run.group.clone(), rotation_deg: run.rotation_deg, change: None, steps, stats: run.stats, warm_start: run.warm_start }
+}
+
+/// The summary of all `runs`, and of each group's.
+fn summarise_by_group(runs: &[Run]) -> (Summary, BTreeMap<String, Summary>) {
+    let all: Vec<&Run> = runs.iter().collect();
+    let mut by_group = BTreeMap::new();
+    let groups: std::collections::BTreeSet<&str> = runs.iter().map(|r| r.group.as_str()).collect();
+    for g in groups {
+        let rs: Vec<&Run> = runs.iter().filter(|r| r.group == g).collect();
+        by_group.insert(g.to_string(), summarise(&rs));
+    }
+    (summarise(&all), by_group)
 }
 
 /// Every .csv and .mcap file under `dir`, sorted.
@@ -270,6 +321,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let bar = ProgressBar::new(files.len() as u64);
     bar.set_style(ProgressStyle::with_template("{spinner} eval [{bar:30}] {pos}/{len} drives {msg} ({elapsed})").unwrap().progress_chars("=> "));
     let mut runs: Vec<Run> = Vec::new();
+    // Each constant run's drive-off, how long the drives that start
+    // standing stood, and the drives left out of that timing.
+    let (mut run_drive_off, mut standing_start, mut no_drive_off) = (Vec::new(), Vec::new(), Vec::new());
     let mut change_runs: Vec<Run> = Vec::new();
     let mut skipped = Vec::new();
     let mut rows = Vec::new();
@@ -393,6 +447,13 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
                 crate::plot::drive_plot(r, &p)?;
             }
         }
+        let drive_off = drive.drive_off_s();
+        standing_start.extend(drive_off.filter(|&t| t > 0.0));
+        if drive_off.is_none() {
+            let why = if drive.speed.iter().any(|v| v.is_finite()) { format!("its reference speed never reaches {} m/s", mountnet_core::drive::STANDING_M_S) } else { "no reference speed".into() };
+            no_drive_off.push(format!("{}: {why}", drive.meta.name));
+        }
+        run_drive_off.extend(std::iter::repeat_n(drive_off, drive_runs.len()));
         runs.extend(drive_runs);
         bar.inc(1);
     }
@@ -400,17 +461,11 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     // Every skipped drive says why; with none evaluated, the reasons are the error.
     anyhow::ensure!(!runs.is_empty(), "{}: no drive could be evaluated{}", a.data.display(), if skipped.is_empty() { String::new() } else { format!(" (skipped {})", skipped.join("; ")) });
 
-    let all: Vec<&Run> = runs.iter().collect();
-    let overall = summarise(&all);
-    let mut by_group = BTreeMap::new();
-    let groups: std::collections::BTreeSet<String> = runs.iter().map(|r| r.group.clone()).collect();
-    for g in &groups {
-        let rs: Vec<&Run> = runs.iter().filter(|r| &r.group == g).collect();
-        by_group.insert(g.clone(), summarise(&rs));
-    }
+    let (overall, by_group) = summarise_by_group(&runs);
+    let from_drive_off = DriveOff::of(&runs, &run_drive_off, standing_start, no_drive_off);
     let change = summarise_change(&change_runs.iter().collect::<Vec<_>>());
     // The same runs, timed from driving off.
-    let from_drive_off: Vec<Run> = change_runs.iter().zip(&change_drive_off).map(|(r, &t)| Run { change: r.change.map(|(_, d)| (t, d)), ..r.clone() }).collect();
+    let change_from_drive_off: Vec<Run> = change_runs.iter().zip(&change_drive_off).map(|(r, &t)| Run { change: r.change.map(|(_, d)| (t, d)), ..r.clone() }).collect();
     let curve = error_curve(&runs, 120.0);
     let report = Report {
         estimator: a.model.label(),
@@ -422,12 +477,13 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         skipped,
         overall,
         by_group,
+        from_drive_off,
         change,
         reset_at_change: a.reset_at_change,
         change_turn_s: a.change_turn_s,
         change_gap_s: a.change_gap_s,
         change_at_stop: a.change_at_stop.then_some(stood_on),
-        change_from_drive_off: a.change_at_stop.then(|| summarise_change(&from_drive_off.iter().collect::<Vec<_>>())),
+        change_from_drive_off: a.change_at_stop.then(|| summarise_change(&change_from_drive_off.iter().collect::<Vec<_>>())),
         gyro_bias_rad_s: a.gyro_bias.clone(),
         restart_mid_drive: a.restart_mid_drive.map(|r| (r, WarmCounts::of(&runs))),
         level_from_drive_mean: a.level_from_drive_mean.then(|| WarmCounts::of(&runs)),
@@ -484,6 +540,22 @@ fn print_report(r: &Report) {
     // The errors at 5–30 s are over the runs that have an estimate by then.
     let counts: Vec<String> = r.overall.at.iter().map(|a| format!("{}/{}", a.n, a.of)).collect();
     println!("runs with an estimate at 5/10/20/30 s: {}", counts.join(" "));
+    if let Some(d) = &r.from_drive_off {
+        let mut s = d.standing_start_s.clone();
+        s.sort_by(f64::total_cmp);
+        let stood = match (s.first(), s.last()) {
+            (Some(a), Some(b)) => format!("{} of them stood {a:.1}–{b:.1} s before driving off", s.len()),
+            _ => "none stood before driving off".into(),
+        };
+        println!("the runs above timed from driving off (the first sample at {} m/s reference speed; {} of {} runs; {} drives evaluated, {stood}):", mountnet_core::drive::STANDING_M_S, d.runs, d.of, r.drives);
+        print_summary_rows("  all", &d.overall);
+        for (g, s) in &d.by_group {
+            print_summary_rows(&format!("  {g}"), s);
+        }
+        for l in &d.left_out {
+            println!("  left out {l}");
+        }
+    }
     if let Some(stood) = &r.change_at_stop {
         let mut s = stood.clone();
         s.sort_by(f64::total_cmp);

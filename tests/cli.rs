@@ -556,6 +556,74 @@ fn eval_change_at_stop_puts_the_change_in_a_standstill() {
     }
 }
 
+/// `eval` also times the constant runs from driving off, by the reference
+/// speed: a drive that idles 8 s before it drives has its errors at 5 s and
+/// on counted from the end of the idle, and a drive without a reference
+/// speed is left out of that table and counted.
+#[test]
+fn eval_times_the_constant_runs_from_driving_off() {
+    let d = tmpdir("eval-drive-off");
+    let data = d.join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    // The fixture drives from its first sample; 8 s of idle go before it,
+    // at its mean specific force, with no rotation and no speed.
+    let fixture = std::fs::read_to_string(root().join("tests/fixtures/kitti_0009_cut.csv")).unwrap();
+    let mut lines = fixture.lines();
+    let header = lines.next().unwrap();
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let mean = |c: usize| rows.iter().map(|r| r[c]).sum::<f64>() / rows.len() as f64;
+    let mut csv = format!("{header}\n");
+    for i in 0..800 {
+        let t = rows[0][0] - 8.0 + i as f64 * 0.01;
+        csv += &format!("{t:.4},{},{},{},0,0,0,0\n", mean(1), mean(2), mean(3));
+    }
+    for r in &rows {
+        csv += &(r.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",") + "\n");
+    }
+    let idle_csv = d.join("idle.csv");
+    std::fs::write(&idle_csv, csv).unwrap();
+    for (name, extra) in [("idle", vec![]), ("nospeed", vec!["--speed-col", ""])] {
+        let src = if name == "idle" { idle_csv.clone() } else { root().join("tests/fixtures/kitti_0009_cut.csv") };
+        let mcap = data.join(format!("{name}.mcap"));
+        let mut args = vec!["import", src.to_str().unwrap(), "--out", mcap.to_str().unwrap(), "--mount-yaw-deg", "0"];
+        args.extend(extra);
+        let import = mountnet(&args);
+        assert!(import.status.success(), "{}", String::from_utf8_lossy(&import.stderr));
+    }
+    std::fs::remove_file(&idle_csv).unwrap();
+    let out_dir = d.join("out");
+    let out = mountnet(&["eval", "--data", data.to_str().unwrap(), "--rotations", "3", "--seed", "7", "--no-plots", "--traces", "--out", out_dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("the runs above timed from driving off (the first sample at 0.3 m/s reference speed; 3 of 6 runs; 2 drives evaluated, 1 of them stood 8.0–8.0 s before driving off):\n  all "), "{table}");
+    let r = eval_json(&out_dir);
+    let off = &r["from_drive_off"];
+    assert_eq!((off["runs"].as_u64(), off["of"].as_u64()), (Some(3), Some(6)));
+    assert!(table.contains("\n  left out nospeed: no reference speed\n"), "{table}");
+    assert!((off["standing_start_s"][0].as_f64().unwrap() - 8.0).abs() < 0.015, "{}", off["standing_start_s"]);
+    // The error 10 s after driving off is the idle drive's error at 18 s in
+    // its traces, over the runs with an estimate by then (all three; none
+    // has one 5 s after driving off, and none during the idle).
+    let traces: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out_dir.join("traces.json")).unwrap()).unwrap();
+    let at = |steps: &serde_json::Value, t: f64| -> Option<f64> {
+        let step = steps.as_array().unwrap().iter().take_while(|s| s["t_s"].as_f64().unwrap() <= t + 1e-9).last()?;
+        let (yaw, truth) = (step["yaw_deg"].as_f64()?, step["truth_deg"].as_f64().unwrap());
+        Some(((yaw - truth + 540.0).rem_euclid(360.0) - 180.0).abs())
+    };
+    let idle_runs: Vec<&serde_json::Value> = traces["runs"].as_array().unwrap().iter().filter(|r| r["drive"] == "idle").collect();
+    assert_eq!(idle_runs.len(), 3);
+    let drive_off = off["standing_start_s"][0].as_f64().unwrap();
+    let errs: Vec<f64> = idle_runs.iter().filter_map(|r| at(&r["steps"], drive_off + 10.0)).collect();
+    assert_eq!(errs.len(), 3, "{errs:?}");
+    let at10 = &off["overall"]["at"][1];
+    assert_eq!((at10["n"].as_u64(), at10["of"].as_u64()), (Some(3), Some(3)), "{at10}");
+    let mean = errs.iter().sum::<f64>() / 3.0;
+    assert!((at10["mean"].as_f64().unwrap() - mean).abs() < 1e-6, "{at10} against {mean}");
+    // Timed from the drive's start, the idle drive has no estimate at 10 s.
+    assert!(idle_runs.iter().all(|r| at(&r["steps"], 10.0).is_none()));
+    std::fs::remove_dir_all(&d).ok();
+}
+
 /// `eval --restart-mid-drive cold|warm`: the runs start at half of each
 /// drive, warm from the state the first half saved; a drive whose first half
 /// leaves no state is skipped in both, the change runs are not made, and the

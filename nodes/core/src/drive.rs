@@ -112,6 +112,20 @@ impl Drive {
         out.extend(spell.filter(|(a, b)| b - a >= min_s));
         out
     }
+
+    /// When the car first drives, from its reference speed: the time of the
+    /// first sample whose speed reaches [`STANDING_M_S`], in seconds after
+    /// the first sample (0 for a drive that starts moving). None without a
+    /// speed column, or if the car never moves. For timing an evaluation
+    /// from driving off: no estimator reads the speed.
+    pub fn drive_off_s(&self) -> Option<f64> {
+        if self.speed.len() != self.samples.len() {
+            return None;
+        }
+        let t0 = self.samples.first()?.t_ns;
+        let i = self.speed.iter().position(|v| *v >= STANDING_M_S)?;
+        Some(self.samples[i].t_ns.saturating_sub(t0) as f64 * 1e-9)
+    }
 }
 
 #[cfg(test)]
@@ -168,6 +182,21 @@ mod tests {
         assert_eq!(d.standstills(0.0).len(), 3);
         // No speed column, no standstill.
         assert!(Drive { speed: Vec::new(), ..d }.standstills(0.0).is_empty());
+    }
+
+    #[test]
+    fn drive_off_is_the_first_sample_at_the_standing_speed() {
+        // Idles for 1.2 s (a NaN, no fix, is not driving), then drives.
+        let mut speed = vec![0.1; 30];
+        speed[5] = f32::NAN;
+        speed[12..].fill(3.0);
+        let d = ten_a_second(7_000_000_000, speed);
+        assert!((d.drive_off_s().unwrap() - 1.2).abs() < 1e-9, "{:?}", d.drive_off_s());
+        // A drive that starts moving drives off at 0.
+        assert_eq!(ten_a_second(0, vec![3.0; 10]).drive_off_s(), Some(0.0));
+        // Never moving, or no speed column: no drive-off.
+        assert_eq!(ten_a_second(0, vec![0.1; 10]).drive_off_s(), None);
+        assert_eq!(Drive { speed: Vec::new(), ..d }.drive_off_s(), None);
     }
 
 }
