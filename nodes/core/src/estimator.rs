@@ -1457,12 +1457,8 @@ impl Classical {
             self.rest = Some((seg, Rest::of(window)));
             return;
         }
-        if turned {
-            // The force at rest was felt in the box's old frame.
-            self.rest = None;
-            return;
-        }
-        if self.cfg.pull_away_s <= 0.0 {
+        if turned || self.cfg.pull_away_s <= 0.0 {
+            // After a box turn, the force at rest was felt in the box's old frame.
             self.rest = None;
             return;
         }
