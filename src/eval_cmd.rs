@@ -158,6 +158,7 @@ struct Report {
     /// `--level-from-drive-mean` (a diagnostic), and how the runs' levelling started.
     level_from_drive_mean: Option<WarmCounts>,
     per_drive: Vec<DriveRow>,
+    /// Mean smoothed error vs time over the constant runs (the paper's Fig. 11).
     error_curve: Vec<mountnet_core::eval::AtTime>,
 }
 
@@ -176,6 +177,8 @@ struct DriveOff {
     left_out: Vec<String>,
     overall: Summary,
     by_group: BTreeMap<String, Summary>,
+    /// Error vs time from driving off, as [`Report::error_curve`].
+    error_curve: Vec<mountnet_core::eval::AtTime>,
 }
 
 impl DriveOff {
@@ -187,7 +190,7 @@ impl DriveOff {
             return None;
         }
         let (overall, by_group) = summarise_by_group(&timed);
-        Some(DriveOff { runs: timed.len(), of: runs.len(), standing_start_s, left_out, overall, by_group })
+        Some(DriveOff { runs: timed.len(), of: runs.len(), standing_start_s, left_out, overall, by_group, error_curve: error_curve(&timed, CURVE_S) })
     }
 }
 
@@ -273,6 +276,9 @@ impl WarmCounts {
         }
     }
 }
+
+/// How far the error-vs-time curves go, seconds.
+const CURVE_S: f64 = 120.0;
 
 /// The shortest standstill `--change-at-stop` puts a change in, seconds.
 const STOP_MIN_S: f64 = 3.0;
@@ -466,7 +472,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let change = summarise_change(&change_runs.iter().collect::<Vec<_>>());
     // The same runs, timed from driving off.
     let change_from_drive_off: Vec<Run> = change_runs.iter().zip(&change_drive_off).map(|(r, &t)| Run { change: r.change.map(|(_, d)| (t, d)), ..r.clone() }).collect();
-    let curve = error_curve(&runs, 120.0);
+    let curve = error_curve(&runs, CURVE_S);
     let report = Report {
         estimator: a.model.label(),
         subset: a.subset.map(|s| format!("{s:?}").to_lowercase()),
@@ -504,7 +510,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         eprintln!("wrote {}", p.display());
     }
     if !a.no_plots {
-        crate::plot::error_curve_plot(&report.error_curve, &report.estimator, &a.out.join("error_vs_time.png"))?;
+        let off = report.from_drive_off.as_ref().map(|d| d.error_curve.as_slice());
+        crate::plot::error_curve_plot(&report.error_curve, off, &report.estimator, &a.out.join("error_vs_time.png"))?;
     }
     eprintln!("wrote {}{}", json_path.display(), if a.no_plots { String::new() } else { format!(", {}/error_vs_time.png and {}/drives/*.png", a.out.display(), a.out.display()) });
     Ok(())

@@ -29,10 +29,15 @@ fn plot_err(e: impl std::fmt::Display, path: &Path) -> anyhow::Error {
     anyhow::anyhow!("{}: cannot draw plot: {e}", path.display())
 }
 
-/// Mean error vs time with a ±1 std band.
-pub fn error_curve_plot(curve: &[AtTime], estimator: &str, path: &Path) -> anyhow::Result<()> {
+/// Mean error vs time with a ±1 std band, and with `from_drive_off` the
+/// mean of the same runs timed from driving off as a second line; each from
+/// the first time at which at least half the runs have an estimate.
+pub fn error_curve_plot(curve: &[AtTime], from_drive_off: Option<&[AtTime]>, estimator: &str, path: &Path) -> anyhow::Result<()> {
     prepare(path)?;
-    let pts: Vec<&AtTime> = curve.iter().filter(|a| a.n > 0 && a.mean.is_finite()).collect();
+    // A mean over a few early runs would stand for all of them: only the
+    // times at which at least half the runs that reach them have an estimate.
+    let shown = |c: &'_ [AtTime]| -> Vec<AtTime> { c.iter().filter(|a| a.n > 0 && 2 * a.n >= a.of && a.mean.is_finite()).copied().collect() };
+    let (pts, off) = (shown(curve), from_drive_off.map(shown).unwrap_or_default());
     let t_max = pts.last().map(|a| a.t_s).unwrap_or(10.0).max(10.0);
     let y_max = pts.iter().map(|a| a.mean + a.std).fold(10.0, f64::max).min(120.0);
     let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
@@ -44,7 +49,7 @@ pub fn error_curve_plot(curve: &[AtTime], estimator: &str, path: &Path) -> anyho
         .y_label_area_size(50)
         .build_cartesian_2d(0.0..t_max, 0.0..y_max)
         .map_err(|e| plot_err(e, path))?;
-    chart.configure_mesh().x_desc("time since start (s)").y_desc("|error| (deg)").draw().map_err(|e| plot_err(e, path))?;
+    chart.configure_mesh().x_desc(if off.is_empty() { "time since start (s)" } else { "time since start, or since driving off (s)" }).y_desc("|error| (deg)").draw().map_err(|e| plot_err(e, path))?;
     let mut band: Vec<(f64, f64)> = pts.iter().map(|a| (a.t_s, a.mean + a.std)).collect();
     band.extend(pts.iter().rev().map(|a| (a.t_s, (a.mean - a.std).max(0.0))));
     chart.draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2)))).map_err(|e| plot_err(e, path))?;
@@ -53,6 +58,14 @@ pub fn error_curve_plot(curve: &[AtTime], estimator: &str, path: &Path) -> anyho
         .map_err(|e| plot_err(e, path))?
         .label("mean |error|")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    if !off.is_empty() {
+        let orange = RGBColor(230, 120, 0);
+        chart
+            .draw_series(LineSeries::new(off.iter().map(|a| (a.t_s, a.mean.min(y_max))), orange.stroke_width(2)))
+            .map_err(|e| plot_err(e, path))?
+            .label("mean |error| timed from driving off")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], orange));
+    }
     for (thr, c) in [(4.0, GREEN), (8.0, RED)] {
         chart.draw_series(LineSeries::new(vec![(0.0, thr), (t_max, thr)], c.mix(0.6))).map_err(|e| plot_err(e, path))?
             .label(format!("{thr}°"))

@@ -619,6 +619,10 @@ fn eval_times_the_constant_runs_from_driving_off() {
     assert_eq!((at10["n"].as_u64(), at10["of"].as_u64()), (Some(3), Some(3)), "{at10}");
     let mean = errs.iter().sum::<f64>() / 3.0;
     assert!((at10["mean"].as_f64().unwrap() - mean).abs() < 1e-6, "{at10} against {mean}");
+    // The error-vs-time curve from driving off (drawn in error_vs_time.png) agrees.
+    let curve = off["error_curve"].as_array().unwrap();
+    let point = curve.iter().find(|p| p["t_s"].as_f64() == Some(10.0)).unwrap();
+    assert_eq!((&point["n"], &point["mean"]), (&at10["n"], &at10["mean"]));
     // Timed from the drive's start, the idle drive has no estimate at 10 s.
     assert!(idle_runs.iter().all(|r| at(&r["steps"], 10.0).is_none()));
     std::fs::remove_dir_all(&d).ok();
