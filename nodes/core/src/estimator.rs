@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::box_turn::BoxTurn;
 use crate::convention::wrap_pi;
 use crate::preprocess::OUTPUT_RATE_HZ;
-use crate::window::{moving_average, Motion, MotionConfig, Window, CHANNELS, WINDOW_LEN};
+use crate::window::{moving_average, MotionConfig, Window, CHANNELS, WINDOW_LEN};
 
 /// What an estimator says after one window.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -228,9 +228,9 @@ pub struct ClassicalConfig {
     /// A pull-away from a shorter standstill: when the first window after a
     /// gap in the data (or at the start) is moving, its first this many
     /// seconds or more may stand for the still window, if they pass the
-    /// motion detector's thresholds as still (`Motion::is_still`, on the
-    /// samples as they are: `motion.lowpass_s` does not apply; the defaults
-    /// until [`Estimator::use_motion`]); the pull-away then starts where they end: the
+    /// motion detector's thresholds as still ([`MotionConfig::still_prefix`],
+    /// with `motion.lowpass_s` as the detector; the defaults until
+    /// [`Estimator::use_motion`]); the pull-away then starts where they end: the
     /// box was just switched on, and the car drives off within 5 s. Default
     /// 2 s (0 = off; at most 4.5 s); see the README ("A re-mount while the
     /// car stands").
@@ -1114,14 +1114,15 @@ impl Rest {
     /// The still start of a moving window that opens a segment
     /// ([`ClassicalConfig::pull_away_still_start_s`]): the longest run of
     /// its first samples, `min_s` at least, that the motion detector's
-    /// thresholds call still ([`Motion::is_still`]: the force's mean too, or
-    /// a steady acceleration would pass), and how many samples it holds.
+    /// thresholds call still ([`MotionConfig::still_prefix`]: the force's
+    /// mean too, or a steady acceleration would pass), and how many samples
+    /// it holds.
     fn still_start(w: &Window, min_s: f64, still: &MotionConfig) -> Option<(Rest, usize)> {
         let least = ((min_s * OUTPUT_RATE_HZ).round() as usize).max(2);
         if min_s <= 0.0 || w.new_samples < WINDOW_LEN || least >= WINDOW_LEN {
             return None;
         }
-        let k = (least..WINDOW_LEN).rev().find(|&k| Motion::of_samples(&w.data[..k]).is_still(still))?;
+        let k = still.still_prefix(w, least)?;
         Some((Rest::of_samples(&w.data[..k]), k))
     }
 }

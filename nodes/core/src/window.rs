@@ -195,8 +195,25 @@ impl Default for MotionConfig {
 impl MotionConfig {
     /// Whether the vehicle moved during `w`, by these thresholds.
     pub fn moving(&self, w: &Window) -> bool {
-        let len = (self.lowpass_s * crate::preprocess::OUTPUT_RATE_HZ).round() as usize;
-        Motion::of_lowpassed(w, len).is_moving(self)
+        Motion::of_lowpassed(w, self.lowpass_len()).is_moving(self)
+    }
+
+    /// The moving average's length of [`MotionConfig::lowpass_s`], samples.
+    fn lowpass_len(&self) -> usize {
+        (self.lowpass_s * crate::preprocess::OUTPUT_RATE_HZ).round() as usize
+    }
+
+    /// The longest run of `w`'s first samples, at least `least` and shorter
+    /// than the window, that these thresholds call still
+    /// ([`Motion::is_still`], over the same moving average as
+    /// [`MotionConfig::moving`]: the averages that lie wholly inside the
+    /// run); its length in samples. For the classical estimator's still
+    /// start. Allocation-free.
+    pub fn still_prefix(&self, w: &Window, least: usize) -> Option<usize> {
+        let len = self.lowpass_len().clamp(1, WINDOW_LEN);
+        let mut out = [[0.0f32; CHANNELS]; WINDOW_LEN];
+        let avg = if len > 1 { moving_average(&w.data, len, len - 1, &mut out) } else { &w.data[..] };
+        (least.max(len)..WINDOW_LEN).rev().find(|&k| Motion::of_samples(&avg[..k + 1 - len]).is_still(self))
     }
 
     /// Whether the yaw-rate bias is learned at all ([`YawRateBias`]).
@@ -239,7 +256,7 @@ impl Motion {
     }
 
     /// The statistics of a run of samples.
-    pub(crate) fn of_samples(data: &[[f32; CHANNELS]]) -> Motion {
+    fn of_samples(data: &[[f32; CHANNELS]]) -> Motion {
         let n = data.len().max(1) as f64;
         let (mut g2, mut sx, mut sy, mut sxx, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0);
         let mut sg = [0.0f64; 3];
@@ -509,6 +526,33 @@ mod tests {
         assert!(!cfg.moving(&idle), "{:?}", Motion::of_lowpassed(&idle, 10));
         let driving = shaken_window(0.4, 0.6);
         assert!(cfg.moving(&driving), "{:?}", Motion::of_lowpassed(&driving, 10));
+    }
+
+    #[test]
+    fn the_still_prefix_is_told_like_the_detector_tells_a_window() {
+        // An idling engine's shake for 3 s, then the car drives off at 1.5 m/s².
+        let mut w = shaken_window(0.0, 0.6);
+        for s in &mut w.data[60..] {
+            s[0] = 1.5;
+        }
+        let cfg = MotionConfig { gyro_rms_rad_s: 0.006, acc_h_std_m_s2: 0.12, lowpass_s: 0.5, ..MotionConfig::default() };
+        let raw = MotionConfig { lowpass_s: 0.0, ..cfg };
+        // The raw thresholds take the shake for motion, as they take the window.
+        assert_eq!(raw.still_prefix(&w, 40), None);
+        // Over the 0.5 s average the idle is still, and the prefix ends
+        // where the car drives off, or less than one average (10 samples)
+        // after it: the average spreads the first samples of driving.
+        let k = cfg.still_prefix(&w, 40).unwrap();
+        assert!((58..70).contains(&k), "{k}");
+        // Asked for more still samples than there are, none.
+        assert_eq!(cfg.still_prefix(&w, 70), None);
+        // Without a shake the raw prefix is the same run.
+        let mut calm = still_window(0.0);
+        for s in &mut calm.data[60..] {
+            s[0] = 1.5;
+        }
+        let k = raw.still_prefix(&calm, 40).unwrap();
+        assert!((58..=62).contains(&k), "{k}");
     }
 
     /// A window standing still (accelerometer and gyro noise only) whose yaw

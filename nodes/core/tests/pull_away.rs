@@ -23,7 +23,14 @@ fn run(cfg: ClassicalConfig, samples: &[[f32; 6]]) -> Option<f64> {
 
 /// [`run`], and what became of the pull-aways.
 fn run_tally(cfg: ClassicalConfig, samples: &[[f32; 6]]) -> (Option<f64>, PullAways) {
-    let (mut est, motion) = (Classical::new(cfg), MotionConfig::default());
+    run_with_motion(cfg, MotionConfig::default(), samples)
+}
+
+/// [`run_tally`] with these motion thresholds, handed to the estimator as
+/// the inference stage hands them.
+fn run_with_motion(cfg: ClassicalConfig, motion: MotionConfig, samples: &[[f32; 6]]) -> (Option<f64>, PullAways) {
+    let mut est = Classical::new(cfg);
+    est.use_motion(&motion);
     let mut w = Window::default();
     let mut last = None;
     for end in (WINDOW_LEN..=samples.len()).step_by(STEP_LEN) {
@@ -267,4 +274,16 @@ fn a_box_switched_on_just_before_the_car_drives_off_counts_with_a_still_start() 
     // A reset keeps the stage's thresholds.
     est.reset();
     assert_eq!(run_on(&mut est), (None, PullAways::default()), "after a reset");
+    // The still start is told over the detector's moving average
+    // (`motion.lowpass_s`): an idling engine shakes the box sideways at 5 Hz
+    // before the car drives off, which the raw thresholds take for motion.
+    let mut drive = straight(75.0, &[(2.5, 0.0, 0.02, false), (4.0, 1.5, 0.2, false), (40.0, 0.0, 0.2, true)], 3);
+    for (i, s) in drive[..50].iter_mut().enumerate() {
+        s[1] += (0.6 * (2.0 * std::f64::consts::PI * 5.0 * i as f64 / 20.0 + 0.3).sin()) as f32;
+    }
+    assert_eq!(run_tally(still_start, &drive), (None, PullAways::default()), "the raw thresholds took the shake for still");
+    let (est, tally) = run_with_motion(still_start, MotionConfig { lowpass_s: 0.5, ..MotionConfig::default() }, &drive);
+    assert_eq!(tally, PullAways { counted: 1, ..PullAways::default() });
+    let est = est.expect("an estimate from the pull-away");
+    assert!(angle_diff_deg(est, 75.0).abs() < 5.0, "estimated {est:.1}°");
 }
