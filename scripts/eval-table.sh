@@ -4,7 +4,8 @@
 # the table's stress rows on test: a reset at the change, the box turned in
 # 1 s (seen by the gyro), the box turned in a 10 s gap (unseen), the box
 # turned in a 10 s gap while the car stands (unseen; since stop 25), and a
-# 0.05 rad/s yaw-rate bias.
+# 0.05 rad/s yaw-rate bias. Every eval also prints its table timed from driving
+# off (since stop 26).
 # Usage: scripts/eval-table.sh [DATA_DIR]   (default ../shared/data)
 set -eu
 DATA=${1:-../shared/data}
