@@ -122,8 +122,8 @@ pub fn run(a: EstimateArgs) -> anyhow::Result<()> {
     let stationary = steps.iter().filter(|s| s.state == mountnet_core::message::EstimateState::Stationary).count();
     writeln!(out, "steps:      {} ({} tracking, {} stationary)", steps.len(), moving, stationary)?;
     writeln!(out, "re-mounts:  {}", pipeline.remounts().describe(t0))?;
-    if let Some(report) = pipeline.estimator_report() {
-        writeln!(out, "evidence:   {report}")?;
+    if let Some(tally) = pipeline.pull_away_tally() {
+        writeln!(out, "evidence:   {tally}")?;
     }
     writeln!(out, "gyro:       {} (taken off every window)", pipeline.yaw_rate_bias())?;
     writeln!(out, "level:      {}", pipeline.warm_start_outcome())?;

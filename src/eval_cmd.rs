@@ -197,7 +197,7 @@ impl DriveOff {
 /// `run` from `t_s` on, its times counted from there.
 fn timed_from(run: &Run, t_s: f64) -> Run {
     let steps = run.steps.iter().filter(|s| s.t_s >= t_s - 1e-9).map(|s| TraceStep { t_s: s.t_s - t_s, ..*s }).collect();
-    Run { drive: run.drive.clone(), group: run.group.clone(), rotation_deg: run.rotation_deg, change: None, steps, stats: run.stats, warm_start: run.warm_start }
+    Run { drive: run.drive.clone(), group: run.group.clone(), rotation_deg: run.rotation_deg, change: None, steps, stats: run.stats, pull_aways: run.pull_aways, warm_start: run.warm_start }
 }
 
 /// The summary of all `runs`, and of each group's.
@@ -547,6 +547,10 @@ fn print_report(r: &Report) {
     // The errors at 5–30 s are over the runs that have an estimate by then.
     let counts: Vec<String> = r.overall.at.iter().map(|a| format!("{}/{}", a.n, a.of)).collect();
     println!("runs with an estimate at 5/10/20/30 s: {}", counts.join(" "));
+    if let Some(t) = r.overall.pull_aways {
+        let groups: Vec<String> = r.by_group.iter().filter_map(|(g, s)| s.pull_aways.map(|t| format!("{g} {} of {}", t.counted, t.counted + t.dropped()))).collect();
+        println!("{t}, over the {} runs above (counted of seen: {})", r.overall.runs, groups.join(", "));
+    }
     if let Some(d) = &r.from_drive_off {
         let mut s = d.standing_start_s.clone();
         s.sort_by(f64::total_cmp);

@@ -556,6 +556,53 @@ fn eval_change_at_stop_puts_the_change_in_a_standstill() {
     }
 }
 
+/// `eval` sums what became of its runs' pull-aways from rest, overall and by
+/// group: over 2 rotations of each recording, twice what `estimate` tallies
+/// for the two drives unrotated. Without the pull-away, or with a model that
+/// has no classical statistics inside, there is no tally.
+#[test]
+fn eval_sums_the_pull_away_tallies_of_its_runs() {
+    // `estimate`'s tally of each recording: counted, then the four reasons dropped.
+    let mut expect = [0u64; 5];
+    for f in ["kitti_2011_09_26_drive_0029.mcap", "kitti_2011_10_03_drive_0047.mcap"] {
+        let out = String::from_utf8(mountnet(&["estimate", root().join("recordings").join(f).to_str().unwrap()]).stdout).unwrap();
+        let line = out.lines().find_map(|l| l.strip_prefix("evidence:   pull-aways from rest: ")).unwrap_or_else(|| panic!("{out}"));
+        let numbers: Vec<u64> = line.split(|c: char| !c.is_ascii_digit()).filter_map(|w| w.parse().ok()).collect();
+        expect[0] += numbers[0];
+        if numbers.len() == 6 {
+            for (e, n) in expect[1..].iter_mut().zip(&numbers[2..]) {
+                *e += n;
+            }
+        }
+    }
+    assert!(expect[0] > 0, "no pull-away counted in the recordings");
+    let d = tmpdir("eval-pull");
+    let data = root().join("recordings");
+    let eval2 = |extra: &[&str]| {
+        let mut args = vec!["eval", "--data", data.to_str().unwrap(), "--rotations", "2", "--seed", "7", "--no-plots", "--out", d.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        mountnet(&args)
+    };
+    let out = eval2(&[]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r = eval_json(&d);
+    let t = &r["overall"]["pull_aways"];
+    let got: Vec<u64> = ["counted", "cut_short", "creeps", "slowed", "shook"].iter().map(|k| t[k].as_u64().unwrap()).collect();
+    assert_eq!(got, expect.iter().map(|n| 2 * n).collect::<Vec<_>>(), "{t}");
+    assert_eq!(r["by_group"]["recordings"]["pull_aways"], *t);
+    let table = String::from_utf8_lossy(&out.stdout);
+    let seen = got.iter().sum::<u64>();
+    assert!(table.contains(&format!(", over the 4 runs above (counted of seen: recordings {} of {seen})\n", got[0])), "{table}");
+    // Off, and with the paper's model: no tally.
+    for extra in [["--param", "classical.pull_away_s=0"], ["--model", "paper"]] {
+        let out = eval2(&extra);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(!String::from_utf8_lossy(&out.stdout).contains("pull-aways"), "{extra:?}");
+        assert!(eval_json(&d)["overall"]["pull_aways"].is_null(), "{extra:?}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
 /// `eval` also times the constant runs from driving off, by the reference
 /// speed: a drive that idles 8 s before it drives has its errors at 5 s and
 /// on counted from the end of the idle, and a drive without a reference

@@ -38,9 +38,11 @@ pub trait Estimator: Send {
     fn update(&mut self, window: &Window, moving: bool) -> Evidence;
     /// Forget everything learned (alignment reset).
     fn reset(&mut self);
-    /// What the estimator has to say about the drive so far, for the last
-    /// log line and `mountnet estimate` (none by default).
-    fn report(&self) -> Option<String> {
+    /// What became of the pull-aways from rest so far
+    /// ([`ClassicalConfig::pull_away_s`]), for the last log line,
+    /// `mountnet estimate` and `mountnet eval`; none where the estimator
+    /// has no such evidence or it is off (none by default).
+    fn pull_away_tally(&self) -> Option<PullAways> {
         None
     }
     /// The motion detector's thresholds that tell `moving`, for an
@@ -1205,7 +1207,7 @@ impl PullAway {
 }
 
 /// What became of the pull-aways from rest ([`ClassicalConfig::pull_away_s`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct PullAways {
     /// Counted in the statistics.
     pub counted: u32,
@@ -1221,9 +1223,27 @@ pub struct PullAways {
     pub shook: u32,
 }
 
+impl PullAways {
+    /// The pull-aways dropped, for any reason.
+    pub fn dropped(&self) -> u32 {
+        self.cut_short + self.creeps + self.slowed + self.shook
+    }
+}
+
+impl std::ops::AddAssign for PullAways {
+    /// The tallies of two runs together.
+    fn add_assign(&mut self, o: PullAways) {
+        self.counted += o.counted;
+        self.cut_short += o.cut_short;
+        self.creeps += o.creeps;
+        self.slowed += o.slowed;
+        self.shook += o.shook;
+    }
+}
+
 impl std::fmt::Display for PullAways {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let dropped = self.cut_short + self.creeps + self.slowed + self.shook;
+        let dropped = self.dropped();
         write!(f, "pull-aways from rest: {} counted", self.counted)?;
         if dropped > 0 {
             write!(f, ", {dropped} not ({} cut short, {} under the least speed, {} slowed on the way, {} shook at rest as much as after)", self.cut_short, self.creeps, self.slowed, self.shook)?;
@@ -1597,8 +1617,8 @@ impl Estimator for Classical {
         *self = Classical { pull_aways: self.pull_aways, motion: self.motion, ..Classical::new(self.cfg) };
     }
 
-    fn report(&self) -> Option<String> {
-        (self.cfg.pull_away_s > 0.0).then(|| self.pull_aways.to_string())
+    fn pull_away_tally(&self) -> Option<PullAways> {
+        (self.cfg.pull_away_s > 0.0).then_some(self.pull_aways)
     }
 }
 

@@ -7,6 +7,7 @@ use serde::Serialize;
 use crate::convention::{angle_diff_deg, mean_specific_force, rotate_samples, rotate_samples_with_turn, rotation_about, wrap_deg};
 use crate::level::{LevelState, WarmStart};
 use crate::drive::Drive;
+use crate::estimator::PullAways;
 use crate::message::{EstimateState, YawEstimate};
 use crate::pipeline::{EstimatorFactory, Pipeline, PipelineConfig};
 use crate::preprocess::PreprocessStats;
@@ -72,6 +73,9 @@ pub struct Run {
     pub steps: Vec<TraceStep>,
     /// Preprocessing counters.
     pub stats: PreprocessStats,
+    /// What became of the estimator's pull-aways from rest, if it has them
+    /// ([`crate::estimator::Estimator::pull_away_tally`]).
+    pub pull_aways: Option<PullAways>,
     /// How the levelling started.
     #[serde(skip)]
     pub warm_start: WarmStart,
@@ -151,6 +155,7 @@ pub fn run_drive(
         change,
         steps: to_trace(&est, t0, truth),
         stats: *p.stats(),
+        pull_aways: p.pull_away_tally(),
         warm_start: p.warm_start_outcome(),
     })
 }
@@ -297,6 +302,8 @@ pub struct Summary {
     /// Fraction of the steps after the first 5 s that carry an estimate (an
     /// estimator that withholds its answer scores its errors on fewer steps).
     pub coverage: f64,
+    /// What became of the pull-aways from rest, over the runs that have them.
+    pub pull_aways: Option<PullAways>,
 }
 
 /// Summarise constant-rotation runs.
@@ -329,6 +336,10 @@ pub fn summarise(runs: &[&Run]) -> Summary {
             let due = all().filter(|s| s.t_s >= 5.0).count();
             all().filter(|s| s.t_s >= 5.0 && s.yaw_deg.is_some()).count() as f64 / due.max(1) as f64
         },
+        pull_aways: runs.iter().filter_map(|r| r.pull_aways).reduce(|mut a, b| {
+            a += b;
+            a
+        }),
     }
 }
 
@@ -397,7 +408,7 @@ mod tests {
     #[test]
     fn the_error_at_a_time_counts_only_the_runs_that_reach_it() {
         // A 12 s run that ends 50° off must not count as "50° at 20 s".
-        let run = |steps: Vec<TraceStep>| Run { drive: "d".into(), group: "g".into(), rotation_deg: 0.0, change: None, steps, stats: Default::default(), warm_start: WarmStart::Cold };
+        let run = |steps: Vec<TraceStep>| Run { drive: "d".into(), group: "g".into(), rotation_deg: 0.0, change: None, steps, stats: Default::default(), pull_aways: None, warm_start: WarmStart::Cold };
         let long = run((1..=60).map(|k| step(k as f64 * 0.5, Some(2.0))).collect());
         let short = run((1..=24).map(|k| step(k as f64 * 0.5, Some(50.0))).collect());
         let s = summarise(&[&long, &short]);

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::estimator::{Classical, ClassicalConfig, Estimator};
+use crate::estimator::{Classical, ClassicalConfig, Estimator, PullAways};
 use crate::message::{ImuSample, LevelSample, RawYaw, YawEstimate, RAW_FLAG_ACCUMULATED, RAW_FLAG_MOVING, RAW_FLAG_REMOUNT, RAW_FLAG_VALID, RAW_FLAG_WINDOW};
 use crate::level::{LevelState, WarmStart, LEVEL_STATE_MIN_S};
 use crate::preprocess::{PreprocessConfig, PreprocessStats, Preprocessor};
@@ -370,9 +370,9 @@ impl InferStage {
         self.estimator.name()
     }
 
-    /// What the estimator has to say about the drive ([`Estimator::report`]).
-    pub fn estimator_report(&self) -> Option<String> {
-        self.estimator.report()
+    /// What became of the estimator's pull-aways from rest ([`Estimator::pull_away_tally`]).
+    pub fn pull_away_tally(&self) -> Option<PullAways> {
+        self.estimator.pull_away_tally()
     }
 
     /// The re-mounts the estimator declared so far (a reset command does
@@ -400,7 +400,8 @@ impl Stage for InferStage {
         let bias = self.motion.learns_yaw_bias().then(|| self.bias.to_string());
         // The last log line's clock is the pipeline's: t = 0 is its epoch.
         let remounts = (self.remounts.count > 0).then(|| format!("re-mounts: {}", self.remounts.describe(0)));
-        let parts: Vec<String> = [bias, remounts, self.estimator.report()].into_iter().flatten().collect();
+        let pull = self.estimator.pull_away_tally().map(|t| t.to_string());
+        let parts: Vec<String> = [bias, remounts, pull].into_iter().flatten().collect();
         (!parts.is_empty()).then(|| parts.join("; "))
     }
 
@@ -494,9 +495,9 @@ impl Pipeline {
         self.infer.estimator_name()
     }
 
-    /// What the estimator has to say about the drive ([`Estimator::report`]).
-    pub fn estimator_report(&self) -> Option<String> {
-        self.infer.estimator_report()
+    /// What became of the estimator's pull-aways from rest ([`Estimator::pull_away_tally`]).
+    pub fn pull_away_tally(&self) -> Option<PullAways> {
+        self.infer.pull_away_tally()
     }
 
     /// The re-mounts the estimator declared ([`InferStage::remounts`]).

@@ -4,7 +4,7 @@
 //! the paper's Algorithm 1 for `--model paper`).
 
 use candle_core::{Device, Tensor};
-use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator, Evidence};
+use mountnet_core::estimator::{Classical, ClassicalConfig, Estimator, Evidence, PullAways};
 use mountnet_core::pipeline::MountnetConfig;
 use mountnet_core::window::{MotionConfig, Window, CHANNELS, WINDOW_LEN};
 
@@ -337,8 +337,8 @@ impl Estimator for MountnetEstimator {
         }
     }
 
-    fn report(&self) -> Option<String> {
-        self.classical.as_ref().and_then(|c| c.report())
+    fn pull_away_tally(&self) -> Option<PullAways> {
+        self.classical.as_ref().and_then(|c| c.pull_away_tally())
     }
 
     fn use_motion(&mut self, motion: &MotionConfig) {
