@@ -379,7 +379,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         let (mut at, mut drive_off) = (half, None);
         if a.change_at_stop {
             let Some((start, end)) = stop_near(&drive, half) else {
-                let why = if drive.speed.iter().any(|v| v.is_finite()) { format!("no standstill of {STOP_MIN_S} s with 15 s of data before and after it") } else { "no reference speed to find a standstill by".into() };
+                let why = if drive.has_speed() { format!("no standstill of {STOP_MIN_S} s with 15 s of data before and after it") } else { "no reference speed to find a standstill by".into() };
                 skipped.push(format!("{}: {why} (--change-at-stop)", f.display()));
                 bar.inc(1);
                 continue;
@@ -456,7 +456,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         let drive_off = drive.drive_off_s();
         standing_start.extend(drive_off.filter(|&t| t > 0.0));
         if drive_off.is_none() {
-            let why = if drive.speed.iter().any(|v| v.is_finite()) { format!("its reference speed never reaches {} m/s", mountnet_core::drive::STANDING_M_S) } else { "no reference speed".into() };
+            let why = if drive.has_speed() { format!("its reference speed never reaches {} m/s", mountnet_core::drive::STANDING_M_S) } else { "no reference speed".into() };
             no_drive_off.push(format!("{}: {why}", drive.meta.name));
         }
         run_drive_off.extend(std::iter::repeat_n(drive_off, drive_runs.len()));

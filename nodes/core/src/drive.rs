@@ -113,6 +113,12 @@ impl Drive {
         out
     }
 
+    /// Whether the drive has a reference speed: a speed per sample, at
+    /// least one of them finite.
+    pub fn has_speed(&self) -> bool {
+        self.speed.len() == self.samples.len() && self.speed.iter().any(|v| v.is_finite())
+    }
+
     /// When the car first drives, from its reference speed: the time of the
     /// first sample whose speed reaches [`STANDING_M_S`], in seconds after
     /// the first sample (0 for a drive that starts moving). None without a
@@ -196,7 +202,11 @@ mod tests {
         assert_eq!(ten_a_second(0, vec![3.0; 10]).drive_off_s(), Some(0.0));
         // Never moving, or no speed column: no drive-off.
         assert_eq!(ten_a_second(0, vec![0.1; 10]).drive_off_s(), None);
-        assert_eq!(Drive { speed: Vec::new(), ..d }.drive_off_s(), None);
+        assert_eq!(Drive { speed: Vec::new(), ..d.clone() }.drive_off_s(), None);
+        // A speed column of NaNs only (no fix) is no reference speed.
+        assert!(d.has_speed());
+        assert!(!ten_a_second(0, vec![f32::NAN; 10]).has_speed());
+        assert!(!Drive { speed: Vec::new(), ..d }.has_speed());
     }
 
 }
