@@ -69,3 +69,16 @@ for name in sorted({r["drive"] for r in stationary}):
     v = [r["lp_yaw_std"] for r in stationary if r["drive"] == name and shipped(r)]
     if v:
         print(f"  {name}: {len(v)} stationary windows flagged moving, yaw-rate std median {percentiles(v, (50,))}, max {max(v):.4f}")
+
+# A low-frequency veto (README, "A low-frequency veto in the motion detector",
+# stop 27, measured, not kept): a window the shipped detector flags moving is
+# called still when its 1 s averaged yaw-rate RMS is under Y and its 2 s
+# averaged horizontal deviation under A (vehicle dynamics are slow; an idling
+# engine's shake is fast).
+print("\nlow-frequency veto on the shipped detector   moving windows it loses   stationary flagged moving")
+print(f"  none (shipped)                             {0:4d} of {len(moving)}              {sum(1 for r in stationary if shipped(r)):4d} of {len(stationary)}")
+for y, a in [(0.001, 0.03), (0.0015, 0.03), (0.002, 0.025), (0.002, 0.03), (0.002, 0.035)]:
+    veto = lambda r: r["lf_yaw_rms"] < y and r["lf_acc_h_std"] < a
+    lost = sum(1 for r in moving if shipped(r) and veto(r))
+    kept = sum(1 for r in stationary if shipped(r) and not veto(r))
+    print(f"  {f'Y {y} rad/s, A {a} m/s2':40s}   {lost:4d} of {len(moving)}              {kept:4d} of {len(stationary)}")

@@ -510,7 +510,7 @@ fn eval_change_at_stop_puts_the_change_in_a_standstill() {
     let (stop, gap) = (eval3(&d, &["--change-at-stop"]), eval3(&d2, &["--change-at-stop", "--change-gap-s", "10"]));
     assert!(stop.status.success() && gap.status.success(), "{}", String::from_utf8_lossy(&gap.stderr));
     let table = String::from_utf8_lossy(&gap.stdout);
-    assert!(table.contains("the change comes in the middle of a standstill (--change-at-stop, after a 10 s gap inserted there, for every run): the car stood on for a median 3.3 s after it (3.3–3.3 s over 1 drives)"), "{table}");
+    assert!(table.contains("the change comes in the middle of a standstill (--change-at-stop, after a 10 s gap inserted there, for every run): the car stood on for a median 3.3 s after it (3.3–3.3 s over 1 drive)"), "{table}");
     assert!(table.contains("the same timed from driving off (the standstill's end): back under 8° after median"), "{table}");
     let (r, rg) = (eval_json(&d), eval_json(&d2));
     assert_eq!((r["drives"].as_u64(), r["change"]["runs"].as_u64()), (Some(1), Some(3)));

@@ -4,8 +4,10 @@
 //! `classical.kinematic_min_yaw_std_rad_s` compares; a window is as long as
 //! a kinematic segment), the road's vibration (the vertical specific force's
 //! standard deviation, and it and the horizontal force's less their 0.5 s
-//! moving average: the README, "The road's vibration"), and the GNSS
-//! reference speed over it.
+//! moving average: the README, "The road's vibration"), their slow part
+//! (the 2 s average's horizontal deviation and the 1 s average's yaw-rate
+//! RMS: the README, "A low-frequency veto"), and the GNSS reference speed
+//! over it.
 //!
 //! `cargo run --release -p mountnet-core --example motion_study -- DRIVE.csv… > motion.csv`
 //!
@@ -21,7 +23,7 @@ use mountnet_core::window::{moving_average, Motion, Step, Windower, WINDOW_LEN};
 fn main() {
     let mut stdout = std::io::stdout().lock();
     // A closed pipe (`| head`) ends the study quietly.
-    if writeln!(stdout, "drive,t_s,gyro_rms,acc_h_std,lp_gyro_rms,lp_acc_h_std,lp_yaw_std,az_std,hp_az_std,hp_acc_h_std,speed_min,speed_max").is_err() {
+    if writeln!(stdout, "drive,t_s,gyro_rms,acc_h_std,lp_gyro_rms,lp_acc_h_std,lp_yaw_std,az_std,hp_az_std,hp_acc_h_std,lf_acc_h_std,lf_yaw_rms,speed_min,speed_max").is_err() {
         return;
     }
     for path in std::env::args().skip(1) {
@@ -56,6 +58,14 @@ fn main() {
                 let az_std = std_dev(w.data.iter().map(|s| s[2] as f64));
                 let hp = |c: usize| std_dev(w.data[9..].iter().zip(averaged[9..].iter()).map(move |(s, a)| (s[c] - a[c]) as f64));
                 let (hp_az, hp_ah) = (hp(2), (hp(0).powi(2) + hp(1).powi(2)).sqrt());
+                // The slow part: the 2 s average's horizontal deviation and the 1 s
+                // average's yaw-rate RMS.
+                let mut lf = [[0.0f32; 6]; WINDOW_LEN];
+                let lf_ah = Motion::of_lowpassed(w, 40).acc_h_std;
+                let lf_yaw = {
+                    let a = moving_average(&w.data, 20, 19, &mut lf);
+                    (a.iter().map(|s| (s[5] as f64).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
+                };
                 let (t1, t0w) = (w.t_ns, w.t_ns.saturating_sub(5_000_000_000));
                 let lo = sp.partition_point(|p| p.0 < t0w);
                 let hi = sp.partition_point(|p| p.0 <= t1);
@@ -67,7 +77,7 @@ fn main() {
                     }
                 }
                 let t = (w.t_ns - t0) as f64 * 1e-9;
-                if writeln!(stdout, "{name},{t:.2},{:.5},{:.5},{:.5},{:.5},{yaw_std:.5},{az_std:.5},{hp_az:.5},{hp_ah:.5},{mn},{mx}", m.gyro_rms, m.acc_h_std, lp.gyro_rms, lp.acc_h_std).is_err() {
+                if writeln!(stdout, "{name},{t:.2},{:.5},{:.5},{:.5},{:.5},{yaw_std:.5},{az_std:.5},{hp_az:.5},{hp_ah:.5},{lf_ah:.5},{lf_yaw:.5},{mn},{mx}", m.gyro_rms, m.acc_h_std, lp.gyro_rms, lp.acc_h_std).is_err() {
                     return;
                 }
             }
