@@ -521,6 +521,11 @@ fn fmt_opt(v: Option<f64>) -> String {
     v.map(|x| format!("{x:.1}")).unwrap_or_else(|| "never".into())
 }
 
+/// A median time in seconds, "8.0 s", or "never" (no unit then).
+fn fmt_seconds(v: Option<f64>) -> String {
+    v.map_or_else(|| "never".into(), |x| format!("{x:.1} s"))
+}
+
 fn print_summary_rows(name: &str, s: &Summary) {
     let at: Vec<String> = s.at.iter().map(|a| if a.n > 0 { format!("{:5.1}", a.mean) } else { "    -".into() }).collect();
     println!(
@@ -590,7 +595,7 @@ fn print_report(r: &Report) {
     let c = &r.change;
     if c.runs > 0 {
     println!(
-        "mid-drive change ({}, ≥30°{}): back under 8° after median {} s ({:.0}% recovered, {:.0}% within 10 s), MAE after change {:.2}°",
+        "mid-drive change ({}, ≥30°{}): back under 8° after median {} ({:.0}% recovered, {:.0}% within 10 s), MAE after change {:.2}°",
         count(c.runs, "run"),
         if r.reset_at_change && r.change_gap_s > 0.0 {
             format!(", the box turned during a {} s gap in the data, reset at its end; times from its end", r.change_gap_s)
@@ -603,7 +608,7 @@ fn print_report(r: &Report) {
         } else {
             String::new()
         },
-        fmt_opt(c.back_under_8deg.median_s),
+        fmt_seconds(c.back_under_8deg.median_s),
         c.back_under_8deg.fraction * 100.0,
         c.within_10s * 100.0,
         c.after_change.mae
@@ -611,8 +616,8 @@ fn print_report(r: &Report) {
     }
     if let Some(c) = r.change_from_drive_off.as_ref().filter(|c| c.runs > 0) {
         println!(
-            "the same timed from driving off (the standstill's end): back under 8° after median {} s ({:.0}% within 10 s), MAE after driving off {:.2}°",
-            fmt_opt(c.back_under_8deg.median_s),
+            "the same timed from driving off (the standstill's end): back under 8° after median {} ({:.0}% within 10 s), MAE after driving off {:.2}°",
+            fmt_seconds(c.back_under_8deg.median_s),
             c.within_10s * 100.0,
             c.after_change.mae
         );

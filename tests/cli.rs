@@ -398,6 +398,17 @@ fn eval_writes_table_json_and_plots() {
     assert!(table3.contains("reset at the change") && table3.contains("within 10 s"), "{table3}");
     let report3: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d3.join("eval.json")).unwrap()).unwrap();
     assert_eq!((report3["reset_at_change"].as_bool(), report["reset_at_change"].as_bool()), (Some(true), Some(false)));
+    // The change line gives the median with its unit, or "never" without one
+    // (seed 7: the plain change runs are not all back, the reset ones are).
+    let medians: Vec<String> = [(&table, &report), (&table3, &report3)]
+        .into_iter()
+        .map(|(t, r)| {
+            let says = r["change"]["back_under_8deg"]["median_s"].as_f64().map_or("never".to_string(), |m| format!("{m:.1} s"));
+            assert!(t.contains(&format!("back under 8° after median {says} (")), "{says}: {t}");
+            says
+        })
+        .collect();
+    assert!(medians[0] == "never" && medians[1].ends_with(" s"), "{medians:?}");
     assert_eq!(report3["overall"], report["overall"]);
     assert_ne!(report3["change"]["after_change"], report["change"]["after_change"], "the reset changed nothing after the change");
     std::fs::remove_dir_all(&d).ok();
