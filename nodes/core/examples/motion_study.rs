@@ -6,8 +6,8 @@
 //! standard deviation, and it and the horizontal force's less their 0.5 s
 //! moving average: the README, "The road's vibration"), their slow part
 //! (the 2 s average's horizontal deviation and the 1 s average's yaw-rate
-//! RMS: the README, "A low-frequency veto"), and the GNSS reference speed
-//! over it.
+//! RMS: the README, "A low-frequency veto in the motion detector"), and the
+//! GNSS reference speed over it.
 //!
 //! `cargo run --release -p mountnet-core --example motion_study -- DRIVE.csv… > motion.csv`
 //!
@@ -59,11 +59,10 @@ fn main() {
                 let hp = |c: usize| std_dev(w.data[9..].iter().zip(averaged[9..].iter()).map(move |(s, a)| (s[c] - a[c]) as f64));
                 let (hp_az, hp_ah) = (hp(2), (hp(0).powi(2) + hp(1).powi(2)).sqrt());
                 // The slow part: the 2 s average's horizontal deviation and the 1 s
-                // average's yaw-rate RMS.
-                let mut lf = [[0.0f32; 6]; WINDOW_LEN];
+                // average's yaw-rate RMS (the 0.5 s average is done with).
                 let lf_ah = Motion::of_lowpassed(w, 40).acc_h_std;
                 let lf_yaw = {
-                    let a = moving_average(&w.data, 20, 19, &mut lf);
+                    let a = moving_average(&w.data, 20, 19, &mut averaged);
                     (a.iter().map(|s| (s[5] as f64).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
                 };
                 let (t1, t0w) = (w.t_ns, w.t_ns.saturating_sub(5_000_000_000));
