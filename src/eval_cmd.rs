@@ -11,6 +11,7 @@ use mountnet_core::eval::{error_curve, fnv1a, run_drive, Change, summarise, summ
 use mountnet_core::level::{LevelState, WarmStart};
 use mountnet_core::drive::Drive;
 use mountnet_core::pipeline::{level_save_due, PipelineConfig};
+use mountnet_core::text::count;
 use mountnet_core::preprocess::Preprocessor;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -541,13 +542,8 @@ fn print_summary_rows(name: &str, s: &Summary) {
     );
 }
 
-/// `n` things: "1 drive", "2 drives".
-fn count(n: usize, thing: &str) -> String {
-    format!("{n} {thing}{}", if n == 1 { "" } else { "s" })
-}
-
 fn print_report(r: &Report) {
-    println!("estimator {} · {}{} · {} rotations each · seed {}", r.estimator, count(r.drives, "drive"), r.subset.as_ref().map(|s| format!(" ({s} subset)")).unwrap_or_default(), r.rotations, r.seed);
+    println!("estimator {} · {}{} · {} rotations each · seed {}", r.estimator, count(r.drives as u64, "drive"), r.subset.as_ref().map(|s| format!(" ({s} subset)")).unwrap_or_default(), r.rotations, r.seed);
     println!("{:<10} {:>4} | {:^13} | {:^13} | {:^13} | {:^23} | {:^12} | {:^12} | {:>5}", "", "runs", "raw", "smoothed", "smooth t>60s", "error at 5/10/20/30 s", "stay <4° med", "stay <8° med", "cover");
     println!("{:<10} {:>4} | {:>6} {:>6} | {:>6} {:>6} | {:>6} {:>6} | {:23} | {:>12} | {:>12} | {:>5}", "", "", "MAE", "RMSE", "MAE", "RMSE", "MAE", "RMSE", "", "(reached)", "(reached)", "t>5s");
     print_summary_rows("all", &r.overall);
@@ -568,7 +564,7 @@ fn print_report(r: &Report) {
             (Some(a), Some(b)) => format!("{} of them stood {a:.1}–{b:.1} s before driving off", s.len()),
             _ => "none stood before driving off".into(),
         };
-        println!("the runs above timed from driving off (the first sample at {} m/s reference speed; {} of {} runs; {} evaluated, {stood}):", mountnet_core::drive::STANDING_M_S, d.runs, d.of, count(r.drives, "drive"));
+        println!("the runs above timed from driving off (the first sample at {} m/s reference speed; {} of {} runs; {} evaluated, {stood}):", mountnet_core::drive::STANDING_M_S, d.runs, d.of, count(r.drives as u64, "drive"));
         print_summary_rows("  all", &d.overall);
         for (g, s) in &d.by_group {
             print_summary_rows(&format!("  {g}"), s);
@@ -582,7 +578,7 @@ fn print_report(r: &Report) {
         s.sort_by(f64::total_cmp);
         let median = s.get(s.len() / 2).map_or("-".into(), |m| format!("{m:.1}"));
         let range = s.first().zip(s.last()).map_or("-".into(), |(a, b)| format!("{a:.1}–{b:.1}"));
-        println!("the change comes in the middle of a standstill (--change-at-stop{}): the car stood on for a median {median} s after it ({range} s over {})", if r.change_gap_s > 0.0 { format!(", after a {} s gap inserted there, for every run", r.change_gap_s) } else { String::new() }, count(s.len(), "drive"));
+        println!("the change comes in the middle of a standstill (--change-at-stop{}): the car stood on for a median {median} s after it ({range} s over {})", if r.change_gap_s > 0.0 { format!(", after a {} s gap inserted there, for every run", r.change_gap_s) } else { String::new() }, count(s.len() as u64, "drive"));
     } else if r.change_gap_s > 0.0 {
         println!("every run loses {} s of data at half the drive (--change-gap-s): the runs above keep their mounting across the gap", r.change_gap_s);
     }
@@ -596,7 +592,7 @@ fn print_report(r: &Report) {
     if c.runs > 0 {
     println!(
         "mid-drive change ({}, ≥30°{}): back under 8° after median {} ({:.0}% recovered, {:.0}% within 10 s), MAE after change {:.2}°",
-        count(c.runs, "run"),
+        count(c.runs as u64, "run"),
         if r.reset_at_change && r.change_gap_s > 0.0 {
             format!(", the box turned during a {} s gap in the data, reset at its end; times from its end", r.change_gap_s)
         } else if r.reset_at_change {

@@ -382,9 +382,8 @@ impl Leveler {
         let [kept, cold] = self.restarts;
         let n = kept + cold;
         (n > 0).then(|| {
-            let plural = if n == 1 { "" } else { "s" };
             let cold = if cold > 0 { format!(", {cold} started cold (the first sample was over {}° from the old up: re-mounted or tilted?)", self.cfg.warm_start_max_deg) } else { String::new() };
-            format!("levelling restarted after {n} gap{plural} over {} s: {kept} kept the up direction from before the gap{cold}", self.cfg.restart_gap_s)
+            format!("levelling restarted after {} over {} s: {kept} kept the up direction from before the gap{cold}", crate::text::count(n.into(), "gap"), self.cfg.restart_gap_s)
         })
     }
 

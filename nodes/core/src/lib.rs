@@ -22,6 +22,7 @@ pub mod preprocess;
 pub mod smoother;
 pub mod window;
 pub mod witmotion;
+pub mod text;
 pub mod csv_reader;
 pub mod drive;
 pub mod error;

@@ -80,8 +80,7 @@ impl std::fmt::Display for PreprocessStats {
         if self.seq_missing > 0 {
             write!(f, ", {} missing sequence numbers", self.seq_missing)?;
         }
-        let plural = if self.gaps == 1 { "" } else { "s" };
-        write!(f, "; {} gap{plural} over 0.2 s (longest {:.2} s, not interpolated)", self.gaps, self.max_gap_ns as f64 * 1e-9)
+        write!(f, "; {} over 0.2 s (longest {:.2} s, not interpolated)", crate::text::count(self.gaps, "gap"), self.max_gap_ns as f64 * 1e-9)
     }
 }
 
