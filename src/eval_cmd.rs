@@ -564,7 +564,7 @@ fn print_report(r: &Report) {
             (Some(a), Some(b)) => format!("{} of them stood {a:.1}–{b:.1} s before driving off", s.len()),
             _ => "none stood before driving off".into(),
         };
-        println!("the runs above timed from driving off (the first sample at {} m/s reference speed; {} of {} runs; {} evaluated, {stood}):", mountnet_core::drive::STANDING_M_S, d.runs, d.of, count(r.drives as u64, "drive"));
+        println!("the runs above timed from driving off (the first sample at {} m/s reference speed; {} of {}; {} evaluated, {stood}):", mountnet_core::drive::STANDING_M_S, d.runs, count(d.of as u64, "run"), count(r.drives as u64, "drive"));
         print_summary_rows("  all", &d.overall);
         for (g, s) in &d.by_group {
             print_summary_rows(&format!("  {g}"), s);
@@ -583,10 +583,10 @@ fn print_report(r: &Report) {
         println!("every run loses {} s of data at half the drive (--change-gap-s): the runs above keep their mounting across the gap", r.change_gap_s);
     }
     if let Some(w) = &r.level_from_drive_mean {
-        println!("levelling started settled on each drive's own mean specific force (--level-from-drive-mean, a diagnostic): {} of {} runs", w.used, w.used + w.rejected + w.cold);
+        println!("levelling started settled on each drive's own mean specific force (--level-from-drive-mean, a diagnostic): {} of {}", w.used, count((w.used + w.rejected + w.cold) as u64, "run"));
     }
     if let Some((restart, w)) = &r.restart_mid_drive {
-        println!("restarted at half of each drive, levelling {restart:?} (--restart-mid-drive; times from the restart): the levelling of {} of {} runs started from the saved level state ({} rejected it, {} started cold)", w.used, w.used + w.rejected + w.cold, w.rejected, w.cold);
+        println!("restarted at half of each drive, levelling {restart:?} (--restart-mid-drive; times from the restart): the levelling of {} of {} started from the saved level state ({} rejected it, {} started cold)", w.used, count((w.used + w.rejected + w.cold) as u64, "run"), w.rejected, w.cold);
     }
     let c = &r.change;
     if c.runs > 0 {

@@ -696,7 +696,7 @@ fn eval_restart_mid_drive_compares_cold_and_warm_levelling() {
     let (cold, warm) = (eval_recordings(&d, &["--restart-mid-drive", "cold"]), eval_recordings(&d2, &["--restart-mid-drive", "warm"]));
     assert!(cold.status.success() && warm.status.success(), "{}", String::from_utf8_lossy(&warm.stderr));
     let table = String::from_utf8_lossy(&warm.stdout);
-    assert!(table.contains("restarted at half of each drive, levelling Warm") && table.contains("the levelling of 1 of 1 runs started from the saved level state (0 rejected it, 0 started cold)"), "{table}");
+    assert!(table.contains("restarted at half of each drive, levelling Warm") && table.contains("the levelling of 1 of 1 run started from the saved level state (0 rejected it, 0 started cold)"), "{table}");
     assert!(!table.contains("mid-drive change ("), "change runs were made: {table}");
     let (rc, rw) = (eval_json(&d), eval_json(&d2));
     assert_eq!(rc["restart_mid_drive"][0], "cold");

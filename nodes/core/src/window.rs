@@ -213,7 +213,17 @@ impl MotionConfig {
         let len = self.lowpass_len().clamp(1, WINDOW_LEN);
         let mut out = [[0.0f32; CHANNELS]; WINDOW_LEN];
         let avg = if len > 1 { moving_average(&w.data, len, len - 1, &mut out) } else { &w.data[..] };
-        (least.max(len)..WINDOW_LEN).rev().find(|&k| Motion::of_samples(&avg[..k + 1 - len]).is_still(self))
+        // One pass: the run of k samples holds the first k + 1 − len averages.
+        let mut sums = MotionSums::default();
+        let mut longest = None;
+        for (i, s) in avg.iter().enumerate() {
+            sums.add(s);
+            let k = i + len;
+            if k >= least.max(len) && k < WINDOW_LEN && sums.motion(i + 1).is_still(self) {
+                longest = Some(k);
+            }
+        }
+        longest
     }
 
     /// Whether the yaw-rate bias is learned at all ([`YawRateBias`]).
@@ -257,29 +267,11 @@ impl Motion {
 
     /// The statistics of a run of samples.
     fn of_samples(data: &[[f32; CHANNELS]]) -> Motion {
-        let n = data.len().max(1) as f64;
-        let (mut g2, mut sx, mut sy, mut sxx, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        let mut sg = [0.0f64; 3];
+        let mut sums = MotionSums::default();
         for s in data {
-            g2 += (s[3] * s[3] + s[4] * s[4] + s[5] * s[5]) as f64;
-            for (m, v) in sg.iter_mut().zip(&s[3..]) {
-                *m += *v as f64;
-            }
-            let (x, y) = (s[0] as f64, s[1] as f64);
-            sx += x;
-            sy += y;
-            sxx += x * x;
-            syy += y * y;
+            sums.add(s);
         }
-        let var = (sxx / n - (sx / n).powi(2)) + (syy / n - (sy / n).powi(2));
-        let gyro_var = g2 / n - sg.iter().map(|m| (m / n).powi(2)).sum::<f64>();
-        Motion {
-            gyro_rms: (g2 / n).sqrt(),
-            acc_h_std: var.max(0.0).sqrt(),
-            gyro_std: gyro_var.max(0.0).sqrt(),
-            acc_h_mean: (sx / n).hypot(sy / n),
-            yaw_rate_mean: sg[2] / n,
-        }
+        sums.motion(data.len())
     }
 
     /// Whether the vehicle stood still during the window, whatever the gyro
@@ -294,6 +286,48 @@ impl Motion {
     /// Whether the vehicle moved during the window.
     pub fn is_moving(&self, cfg: &MotionConfig) -> bool {
         self.gyro_rms > cfg.gyro_rms_rad_s || self.acc_h_std > cfg.acc_h_std_m_s2
+    }
+}
+
+/// Running sums over samples, from which [`Motion`] follows for any
+/// prefix: [`Motion::of_samples`] and [`MotionConfig::still_prefix`] share
+/// them, so a prefix's statistics are the same, bit for bit, either way.
+#[derive(Clone, Copy, Default)]
+struct MotionSums {
+    /// Σ |ω|², Σ ω (per axis), Σ a_x, Σ a_y, Σ a_x², Σ a_y².
+    g2: f64,
+    g: [f64; 3],
+    x: f64,
+    y: f64,
+    xx: f64,
+    yy: f64,
+}
+
+impl MotionSums {
+    fn add(&mut self, s: &[f32; CHANNELS]) {
+        self.g2 += (s[3] * s[3] + s[4] * s[4] + s[5] * s[5]) as f64;
+        for (m, v) in self.g.iter_mut().zip(&s[3..]) {
+            *m += *v as f64;
+        }
+        let (x, y) = (s[0] as f64, s[1] as f64);
+        self.x += x;
+        self.y += y;
+        self.xx += x * x;
+        self.yy += y * y;
+    }
+
+    /// The statistics of the `samples` added so far.
+    fn motion(&self, samples: usize) -> Motion {
+        let n = samples.max(1) as f64;
+        let var = (self.xx / n - (self.x / n).powi(2)) + (self.yy / n - (self.y / n).powi(2));
+        let gyro_var = self.g2 / n - self.g.iter().map(|m| (m / n).powi(2)).sum::<f64>();
+        Motion {
+            gyro_rms: (self.g2 / n).sqrt(),
+            acc_h_std: var.max(0.0).sqrt(),
+            gyro_std: gyro_var.max(0.0).sqrt(),
+            acc_h_mean: (self.x / n).hypot(self.y / n),
+            yaw_rate_mean: self.g[2] / n,
+        }
     }
 }
 
@@ -553,6 +587,40 @@ mod tests {
         }
         let k = raw.still_prefix(&calm, 40).unwrap();
         assert!((58..=62).contains(&k), "{k}");
+    }
+
+    #[test]
+    fn the_still_prefix_in_one_pass_is_the_longest_still_run_tested_one_by_one() {
+        // The definition, run by run: each run of the first k samples is
+        // tested over its own averages.
+        let longest = |cfg: &MotionConfig, w: &Window, least: usize| {
+            let len = cfg.lowpass_len().clamp(1, WINDOW_LEN);
+            let mut out = [[0.0f32; CHANNELS]; WINDOW_LEN];
+            let avg = if len > 1 { moving_average(&w.data, len, len - 1, &mut out) } else { &w.data[..] };
+            (least.max(len)..WINDOW_LEN).rev().find(|&k| Motion::of_samples(&avg[..k + 1 - len]).is_still(cfg))
+        };
+        let shaken = MotionConfig { gyro_rms_rad_s: 0.006, acc_h_std_m_s2: 0.12, lowpass_s: 0.5, ..MotionConfig::default() };
+        let raw = MotionConfig { lowpass_s: 0.0, ..shaken };
+        let mut found = 0;
+        for off in [20, 45, 60, 80, 99] {
+            for (base, cfg) in [(shaken_window(0.0, 0.6), shaken), (still_window(0.0), raw)] {
+                // Driving off at `off`, and a knock at 30–33 that a long run
+                // outweighs but a short one does not.
+                let mut w = base;
+                for s in &mut w.data[off..] {
+                    s[0] = 1.5;
+                }
+                for s in &mut w.data[30..33] {
+                    s[1] += 0.4;
+                }
+                for least in [2, 10, 40, 70] {
+                    let k = cfg.still_prefix(&w, least);
+                    assert_eq!(k, longest(&cfg, &w, least), "drive-off at {off}, least {least}, lowpass {}", cfg.lowpass_s);
+                    found += k.is_some() as usize;
+                }
+            }
+        }
+        assert!(found > 10, "the cases hold still runs to find: {found}");
     }
 
     /// A window standing still (accelerometer and gyro noise only) whose yaw
