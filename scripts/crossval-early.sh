@@ -1,5 +1,5 @@
 #!/bin/sh
-# Cross-validation of the default model's early-phase training (README,
+# Cross-validation of the default model's early-phase training (docs/history.md,
 # "What changed at stop 14"): the 27 training drives of models/split.json in
 # 3 folds. For each fold, the default model is trained on the other two
 # (early stopping on the usual val drives) with and without --early-s 20

@@ -1,5 +1,5 @@
 #!/bin/sh
-# Reproduce the README's table of the paper's network at longer input
+# Reproduce the table of the paper's network at longer input (docs/estimator-notes.md)
 # windows (its Fig. 10): the shipped 5 s paper model and the 10, 20 and 40 s
 # weights in models/, on the validation and the held-out test drives.
 # Usage: scripts/eval-windows.sh [DATA_DIR]   (default ../shared/data)

@@ -11,7 +11,7 @@ This script levels each drive with a 20 s centred mean, decimates to 20 Hz
 and prints per drive the whole-drive error of the turn statistic (sum of
 a_h*omega_z turned by -90 deg) and of the kinematic fit, against the
 manifest's mounting. Non-causal; the estimator's causal version is
-`classical.method = "kinematic"` or `"both"` (README, "Kinematic fit").
+`classical.method = "kinematic"` or `"both"` (docs/estimator-notes.md, "Kinematic fit").
 
 Usage: scripts/kinematic_study.py [DATA_DIR]   (SEG=5 for 5 s segments; HP=1
 removes each segment's mean a_h first). Needs numpy.

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The motion detector against the GNSS reference speed (README, "The motion detector").
+"""The motion detector against the GNSS reference speed (docs/estimator-notes.md, "A motion detector on averaged signals").
 
 Runs the `motion_study` example of mountnet-core over the train and val drives of
 models/split.json (never the test drives) and prints, for the shipped raw detector
@@ -8,7 +8,7 @@ and for 0.5 s moving-average variants, the share of moving windows (speed above
 throughout) flagged moving. Then the percentiles of the windows' yaw-rate
 standard deviation after the 0.5 s moving average, standing and moving, and per
 drive for the standing windows that the shipped detector flags moving: what
-`classical.kinematic_min_yaw_std_rad_s` compares (README, "The yaw-rate noise
+`classical.kinematic_min_yaw_std_rad_s` compares (docs/estimator-notes.md, "The yaw-rate noise
 floor"). The speed only labels windows here; no estimator reads it.
 
 Usage: python3 scripts/motion_study.py [DATA_DIR] [SUBSETS]   (default ../shared/data train,val)
@@ -70,7 +70,7 @@ for name in sorted({r["drive"] for r in stationary}):
     if v:
         print(f"  {name}: {len(v)} stationary windows flagged moving, yaw-rate std median {percentiles(v, (50,))}, max {max(v):.4f}")
 
-# A low-frequency veto (README, "A low-frequency veto in the motion detector",
+# A low-frequency veto (docs/estimator-notes.md, "Three more tries at the idle answer",
 # stop 27, measured, not kept): a window the shipped detector flags moving is
 # called still when its 1 s averaged yaw-rate RMS is under Y and its 2 s
 # averaged horizontal deviation under A (vehicle dynamics are slow; an idling

@@ -9,7 +9,7 @@ horizontal rates with centred boxes (high-pass HP s, low-pass LP s), and
 prints per drive: the angle error of R90*sum against the manifest's mounting,
 and the share of 10 s blocks whose component along the true forward axis is
 positive. It is a non-causal, whole-drive analysis: the estimator's causal
-version is `--vertical-variance-scale` (README, "Vertical-curvature evidence").
+version is `--vertical-variance-scale` (docs/estimator-notes.md, "Vertical-curvature evidence").
 
 Usage: scripts/vertical_cue_study.py [DATA_DIR] [HP_S] [LP_S] [SPLIT_JSON]
 (defaults ../shared/data 10 0.5 models/split.json). Needs numpy.

@@ -4,9 +4,9 @@
 //! `classical.kinematic_min_yaw_std_rad_s` compares; a window is as long as
 //! a kinematic segment), the road's vibration (the vertical specific force's
 //! standard deviation, and it and the horizontal force's less their 0.5 s
-//! moving average: the README, "The road's vibration"), their slow part
+//! moving average: docs/estimator-notes.md, "The road's vibration"), their slow part
 //! (the 2 s average's horizontal deviation and the 1 s average's yaw-rate
-//! RMS: the README, "A low-frequency veto in the motion detector"), and the
+//! RMS: docs/estimator-notes.md, "Three more tries at the idle answer"), and the
 //! GNSS reference speed over it.
 //!
 //! `cargo run --release -p mountnet-core --example motion_study -- DRIVE.csv… > motion.csv`

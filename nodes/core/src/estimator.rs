@@ -110,7 +110,7 @@ pub struct ClassicalConfig {
     /// ([`crate::level::Leveler::restart`]); it was 15 σ before, because a
     /// fresh set over a levelling that started cold after the gap was often
     /// tens of degrees off at a small σ and switched when nothing was
-    /// re-mounted (see the README, "A re-mount hidden in a gap").
+    /// re-mounted (see docs/estimator-notes.md, "A re-mount hidden in a gap").
     pub gap_restart_sigmas: f64,
     /// Vertical-curvature evidence: the band-pass applied to a_z and the
     /// horizontal rates before they are correlated, length of the high-pass
@@ -121,7 +121,8 @@ pub struct ClassicalConfig {
     /// Correlation length of the vertical evidence of successive 0.5 s steps,
     /// in steps (scales its variance); 0, the default, turns the vertical
     /// evidence off (on the training and validation drives it did not
-    /// improve the eval; see the README).
+    /// improve the eval; see docs/estimator-notes.md, "Vertical-curvature
+    /// evidence").
     pub vertical_correlation_steps: f64,
     /// Without turn evidence, the axis is given a sign only when the vote of
     /// the vertical and pull-away evidence (each one's component along the
@@ -150,8 +151,8 @@ pub struct ClassicalConfig {
     /// of moving samples (at least 1 s; default 5 s, one window). The first
     /// window of a drive brings 5 s at once, but after a reset, or when the
     /// drive starts standing still, the statistics grow by one step's 0.5 s
-    /// at a time, and a fit of 1 s is often wrong (see the README, "A reset
-    /// at the change").
+    /// at a time, and a fit of 1 s is often wrong (see docs/estimator-notes.md,
+    /// "A reset at the change").
     pub kinematic_min_s: f64,
     /// Kinematic method: a segment whose yaw rate varies by no more than
     /// this, rad/s (its standard deviation in the segment after the
@@ -159,7 +160,7 @@ pub struct ClassicalConfig {
     /// sign, only its axis (0 = off). Below the gyro's noise floor the yaw
     /// rate's variation is no turn: an idling engine shakes the box with a
     /// lateral force and a yaw rate that are correlated, which the fit
-    /// would read as a speed (see the README, "The yaw-rate noise floor").
+    /// would read as a speed (see docs/estimator-notes.md, "The yaw-rate noise floor").
     pub kinematic_min_yaw_std_rad_s: f64,
     /// Kinematic method: each segment also has its own levelling error, a
     /// horizontal force g·tilt that is constant in the ground's frame, so
@@ -169,7 +170,7 @@ pub struct ClassicalConfig {
     /// with a ridge worth this many seconds of samples (0 = off; default
     /// 0.15 since stop 22's turn axis in the levelling, 0.5 before, when a
     /// weaker one let a car pulling away from a stop fit as a tilt; see the
-    /// README, "The levelling error's force").
+    /// docs/estimator-notes.md, "The levelling error's force").
     pub kinematic_tilt_ridge_s: f64,
     /// Low-pass the samples that enter the turn, straight-axis and
     /// kinematic statistics with a causal moving average of this length,
@@ -215,7 +216,7 @@ pub struct ClassicalConfig {
     /// velocity the car then has in the box's frame, which points forward,
     /// sign included, without any turn (0 = off). It is counted 5.5 s after
     /// the start (a window and a step), if the car is still moving then.
-    /// The guards are in the README ("Pulling away from rest"); a car
+    /// The guards are in docs/estimator-notes.md ("Pulling away from rest"); a car
     /// that backs out of a parking space for good gives the opposite sign.
     pub pull_away_s: f64,
     /// ... it counts when that velocity is at least this, m/s (a creep of
@@ -234,8 +235,8 @@ pub struct ClassicalConfig {
     /// with `motion.lowpass_s` as the detector; the defaults until
     /// [`Estimator::use_motion`]); the pull-away then starts where they end: the
     /// box was just switched on, and the car drives off within 5 s. Default
-    /// 2 s (0 = off; at most 4.5 s); see the README ("A re-mount while the
-    /// car stands").
+    /// 2 s (0 = off; at most 4.5 s); see docs/estimator-notes.md ("A re-mount
+    /// while the car stands").
     pub pull_away_still_start_s: f64,
 }
 
@@ -323,8 +324,8 @@ pub enum ClassicalMethod {
     /// unknown start speed; the sign makes the fitted speed positive.
     Kinematic,
     /// Both, fused by inverse variance where their signs agree; where they
-    /// do not, the one with the stronger sign vote (the default: see the README,
-    /// "Kinematic fit").
+    /// do not, the one with the stronger sign vote (the default: see
+    /// docs/estimator-notes.md, "Kinematic fit").
     #[default]
     Both,
 }

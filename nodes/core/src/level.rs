@@ -27,14 +27,14 @@ pub struct LevelConfig {
     /// first sample after the gap is within [`LevelConfig::warm_start_max_deg`]
     /// of it, with the weight of this many seconds of averaging (or of what
     /// it had averaged, if less); 0 = every gap restart is cold. Default 10
-    /// (see the README, "The level across a gap").
+    /// (see docs/estimator-notes.md, "The level across a gap").
     pub restart_weight_s: f64,
     /// Memory of the horizontal gyro-bias estimate, seconds (0 = off): a car
     /// cannot keep rotating about a horizontal axis (its roll and pitch are
     /// bounded), so the mean of the angular rate perpendicular to up is the
     /// gyro's bias there. Without it only the slow integral term learns that
     /// bias, and a MEMS turn-on bias of 0.01 rad/s tilts the levelled frame
-    /// by degrees for minutes (see the README, "A horizontal gyro bias").
+    /// by degrees for minutes (see docs/estimator-notes.md, "A horizontal gyro bias").
     pub bias_memory_s: f64,
     /// Memory of the horizontal gyro-bias estimate learned while the unit
     /// stands still, seconds of standing (0 = off; default 5): at rest the
@@ -45,8 +45,8 @@ pub struct LevelConfig {
     /// is perpendicular to the specific force measured at rest (1 s mean),
     /// which is the true up whatever the filter's tilt. The vertical part is
     /// left to the yaw-rate bias learner of the inference stage, so that the
-    /// two learners never take the same bias off twice (see the README,
-    /// "Learning the horizontal gyro bias at rest").
+    /// two learners never take the same bias off twice (see
+    /// docs/estimator-notes.md, "Learning the horizontal gyro bias at rest").
     pub still_bias_memory_s: f64,
     /// Weight of a saved [`LevelState`] at start-up, seconds of levelling it
     /// counts for (0 = never warm-start). The filter starts from the saved up
@@ -66,8 +66,8 @@ pub struct LevelConfig {
     /// measures up, and the car's own acceleration, which pulls the mean
     /// specific force off up for the first minute of a drive that starts
     /// moving, does not disturb it. A horizontal gyro bias tilts a left turn's
-    /// axis one way and a right turn's the other (see the README, "The turn
-    /// axis in the levelling").
+    /// axis one way and a right turn's the other (see docs/estimator-notes.md,
+    /// "The turn axis in the levelling").
     pub turn_axis_weight_s: f64,
 }
 
@@ -358,7 +358,7 @@ impl Leveler {
     /// starts cold from that sample. A box that was not re-tilted thus
     /// does not take the running mean of a moving car's specific force for
     /// up, which leans towards its acceleration for tens of seconds (see the
-    /// README, "The level across a gap").
+    /// docs/estimator-notes.md, "The level across a gap").
     pub fn restart(&mut self) {
         self.turn_s = 0.0;
         if self.initialised && self.cfg.restart_weight_s > 0.0 {

@@ -38,7 +38,8 @@ pub const DEFAULT_MODEL_MEMORY_S: f64 = 5.0;
 
 /// Outputs averaged for the classical estimator when `n` is left at auto:
 /// its output already integrates minutes of statistics, so a long average
-/// only adds lag (chosen on the train and validation drives; see the README).
+/// only adds lag (chosen on the train and validation drives; see
+/// docs/estimator-notes.md, "What was tried").
 pub const CLASSICAL_N: usize = 5;
 
 /// How raw outputs are combined.

@@ -11,7 +11,7 @@
 //! (yaw-rate bias learner and motion detector included). For
 //! each detector setting it prints the drives with a declared re-mount, the
 //! declarations in all, and the mean |final raw estimate| (the true mounting
-//! is 0). The settings are the README's ("Faster re-mount detection").
+//! is 0). The settings are those of docs/estimator-notes.md ("Faster re-mount detection").
 
 mod study;
 

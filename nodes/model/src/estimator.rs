@@ -22,7 +22,7 @@ pub const DEFAULT_CLASSICAL_HANDOVER: bool = MountnetConfig::DEFAULT.classical_h
 
 /// The least classical confidence at which the default model hands over
 /// (see [`MountnetEstimator::with_handover_min_confidence`]; chosen on the
-/// training and validation drives, see the README).
+/// training and validation drives at stop 22, see docs/history.md).
 pub const DEFAULT_HANDOVER_MIN_CONFIDENCE: f64 = MountnetConfig::DEFAULT.handover_min_confidence;
 
 /// A trained network as an estimator.
@@ -152,7 +152,7 @@ impl MountnetEstimator {
     /// the classical estimator declares. The network is good in the first seconds,
     /// where the classical statistics have nothing yet (error at 5 s on the
     /// validation drives 1.5° against 8.8°); later it only adds noise to
-    /// the classical statistics (see the README, "What was tried").
+    /// the classical statistics (see docs/estimator-notes.md, "What was tried").
     pub fn with_handover(mut self, on: bool) -> Self {
         self.handover = on;
         self
