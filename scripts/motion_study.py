@@ -70,7 +70,7 @@ for name in sorted({r["drive"] for r in stationary}):
     if v:
         print(f"  {name}: {len(v)} stationary windows flagged moving, yaw-rate std median {percentiles(v, (50,))}, max {max(v):.4f}")
 
-# A low-frequency veto (docs/estimator-notes.md, "Three more tries at the idle answer",
+# A low-frequency veto (docs/estimator-notes.md, "Tries at the idle answer",
 # stop 27, measured, not kept): a window the shipped detector flags moving is
 # called still when its 1 s averaged yaw-rate RMS is under Y and its 2 s
 # averaged horizontal deviation under A (vehicle dynamics are slow; an idling

@@ -6,7 +6,7 @@
 //! standard deviation, and it and the horizontal force's less their 0.5 s
 //! moving average: docs/estimator-notes.md, "The road's vibration"), their slow part
 //! (the 2 s average's horizontal deviation and the 1 s average's yaw-rate
-//! RMS: docs/estimator-notes.md, "Three more tries at the idle answer"), and the
+//! RMS: docs/estimator-notes.md, "Tries at the idle answer"), and the
 //! GNSS reference speed over it.
 //!
 //! `cargo run --release -p mountnet-core --example motion_study -- DRIVE.csv… > motion.csv`
