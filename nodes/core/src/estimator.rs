@@ -169,7 +169,7 @@ pub struct ClassicalConfig {
     /// minute). Its two components are eliminated like the start speed,
     /// with a ridge worth this many seconds of samples (0 = off; default
     /// 0.15 since stop 22's turn axis in the levelling, 0.5 before, when a
-    /// weaker one let a car pulling away from a stop fit as a tilt; see the
+    /// weaker one let a car pulling away from a stop fit as a tilt; see
     /// docs/estimator-notes.md, "The levelling error's force").
     pub kinematic_tilt_ridge_s: f64,
     /// Low-pass the samples that enter the turn, straight-axis and
