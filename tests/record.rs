@@ -275,6 +275,12 @@ fn a_recorder_killed_mid_run_leaves_a_recoverable_file() {
     // The launcher restarted the recorder, which moved the killed file aside and recorded
     // the rest of the drive into a new one.
     assert!(log.contains("[run] record exited (signal: 9 (SIGKILL))"), "{log}");
+    // The restarted recorder flushed its file to disk on its own thread, every
+    // `record.sync_s` (2 s by default), through the ~11 s it recorded.
+    let stop = log.lines().find(|l| l.contains("record: stopping")).unwrap_or_else(|| panic!("the restarted recorder did not stop cleanly:\n{log}"));
+    eprintln!("{stop}");
+    let synced: u64 = stop.split("synced to disk ").nth(1).and_then(|r| r.split(' ').next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no fsync tally: {stop}"));
+    assert!(synced >= 2 && !stop.contains("failed"), "{stop}");
     let file = dir.join("recording.1.mcap");
     assert!(log.contains(&format!("moved the existing {} aside to {}", newest.display(), file.display())), "{log}");
 

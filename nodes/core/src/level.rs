@@ -214,10 +214,7 @@ impl LevelState {
             f.sync_all()?;
             std::fs::rename(&tmp, path)?;
             // The rename itself is durable once the folder is flushed.
-            match path.parent().filter(|d| !d.as_os_str().is_empty()) {
-                Some(dir) => std::fs::File::open(dir)?.sync_all(),
-                None => Ok(()),
-            }
+            crate::durable::sync_folder_of(path)
         };
         write().map_err(|e| format!("{}: cannot save the level state: {e}", path.display()))
     }

@@ -25,6 +25,7 @@ pub mod witmotion;
 pub mod text;
 pub mod csv_reader;
 pub mod drive;
+pub mod durable;
 pub mod error;
 pub mod eval;
 pub mod manifest;

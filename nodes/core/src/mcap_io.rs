@@ -214,6 +214,7 @@ pub fn write_drive_mcap(drive: &Drive, path: &Path) -> Result<usize, InputError>
     let tmp = tmp_path(path);
     let result = write_drive_to(drive, &tmp).and_then(|skipped| {
         std::fs::rename(&tmp, path)?;
+        crate::durable::sync_folder_of(path)?;
         Ok(skipped)
     });
     result.map_err(|e| {
@@ -878,7 +879,8 @@ pub fn recover_mcap(input: &Path, output: &Path) -> Result<McapRecovery, InputEr
         let f = w.into_inner().into_inner().map_err(|e| InputError::file(output, format!("cannot write: {}", e.error())))?;
         f.sync_all().map_err(|e| InputError::file(output, format!("cannot write: {e}")))?;
         st.report.output_bytes = f.metadata().map(|m| m.len()).unwrap_or(0);
-        std::fs::rename(&tmp, output).map_err(|e| InputError::file(output, format!("cannot rename {} to it: {e}", tmp.display())))
+        std::fs::rename(&tmp, output).map_err(|e| InputError::file(output, format!("cannot rename {} to it: {e}", tmp.display())))?;
+        crate::durable::sync_folder_of(output).map_err(|e| InputError::file(output, format!("cannot flush its folder: {e}")))
     });
     if let Err(e) = result {
         drop(st);

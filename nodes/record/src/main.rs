@@ -5,8 +5,10 @@
 //! the message's `t_ns` (pipeline clock). Metadata records `pipeline` (the
 //! config file's text and the resolved config) and `build` (version, model,
 //! weights hash) come first. The open chunk is ended every 0.5 s, so a kill -9
-//! loses less than a second (`mountnet recover` repairs such a file); on
-//! SIGTERM/SIGINT the file is finished properly (summary and footer).
+//! loses less than a second (`mountnet recover` repairs such a file), and the
+//! file is flushed to disk every `[record] sync_s` (2 s) on a thread of its own,
+//! so a power cut loses a few seconds more ([`sync`]); on SIGTERM/SIGINT the
+//! file is finished properly (summary and footer).
 //!
 //! If the output file already exists (a previous run, or this node's previous
 //! life before the launcher restarted it), it is moved aside to
@@ -14,6 +16,7 @@
 
 mod json;
 mod recorder;
+mod sync;
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -32,6 +35,7 @@ use mountnet_runtime::bus::{open_node, BusPublisher, BusSubscriber, HEALTH};
 use mountnet_runtime::config::PipelineFile;
 
 use recorder::{Edge, Recorder};
+use sync::Syncer;
 
 /// Longest the loop sleeps when nothing arrives (paces flushes and health reports).
 pub const WAIT: Duration = Duration::from_millis(100);
@@ -192,6 +196,17 @@ fn run(args: Args) -> Result<()> {
     health.set_node("record");
     // The file is created once the node is up, so a node that cannot start leaves no file.
     let file = File::create(&path).with_context(|| format!("{}: cannot create", path.display()))?;
+    // The file's name (and the moved-aside one's) survive a power cut once the folder is flushed.
+    if let Err(e) = mountnet_core::durable::sync_folder_of(&path) {
+        eprintln!("record: warning: {}: cannot flush its folder to disk ({e}); a power cut may lose the file's name", path.display());
+    }
+    let mut syncer = match rc.sync_s {
+        s if s > 0.0 => {
+            let handle = file.try_clone().with_context(|| format!("{}: cannot open it a second time for fsync", path.display()))?;
+            Some(Syncer::start(Duration::from_secs_f64(s), path.display().to_string(), move || handle.sync_data()).context("cannot start the fsync thread")?)
+        }
+        _ => None,
+    };
     let mut rec = Recorder::new(BufWriter::with_capacity(1 << 16, file), &edges, metadata(&args.config, &text, &cfg)?).with_context(|| format!("{}: cannot start the recording", path.display()))?;
 
     // One WaitSet over the event listeners of every recorded edge: the loop sleeps until a
@@ -224,7 +239,11 @@ fn run(args: Args) -> Result<()> {
                 subs.drain(e, &mut rec)?;
             }
             let now = Instant::now();
-            rec.flush_if_due(now)?;
+            if rec.flush_if_due(now)? {
+                if let Some(s) = &mut syncer {
+                    s.after_write(now);
+                }
+            }
             if now.duration_since(last_report) >= Duration::from_secs(1) {
                 let dt = now.duration_since(last_report).as_secs_f64();
                 health.received = rec.total();
@@ -247,6 +266,11 @@ fn run(args: Args) -> Result<()> {
         Ok(())
     })();
     drop(guards);
+    // The last sync asked for runs to its end; the finished file is synced below.
+    let synced = match syncer.take().map(Syncer::stop) {
+        Some(r) => r.to_string(),
+        None => "not synced to disk before the end (record.sync_s = 0)".to_string(),
+    };
     if let Err(e) = result {
         // Try to finish the file; after a failed write this fails too and leaves the file
         // as it is, for `mountnet recover`.
@@ -262,7 +286,7 @@ fn run(args: Args) -> Result<()> {
     let file = out.into_inner().map_err(|e| anyhow!("{}: cannot write: {}", path.display(), e.error()))?;
     file.sync_all().with_context(|| format!("{}: cannot sync", path.display()))?;
     let bytes = file.metadata().map(|m| m.len()).unwrap_or(0);
-    eprintln!("record: stopping ({} finished, {bytes} bytes: {summary}; {missing} missing by sequence)", path.display());
+    eprintln!("record: stopping ({} finished, {bytes} bytes: {summary}; {missing} missing by sequence; {synced})", path.display());
     Ok(())
 }
 

@@ -89,7 +89,7 @@ impl TryFrom<RawSource> for SourceConfig {
 }
 
 /// Which edges are recorded to MCAP, and where.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RecordConfig {
     /// Output file; empty = no recording.
@@ -104,9 +104,31 @@ pub struct RecordConfig {
     pub yaw_estimate: bool,
     /// Record `mountnet/health`.
     pub health: bool,
+    /// Seconds between flushes of the recording to the disk (fsync), so that a
+    /// power cut loses at most about this much more than a kill -9 does; 0 =
+    /// leave it to the OS, which may hold written data in memory for 30 s.
+    pub sync_s: f64,
+}
+
+/// The default of [`RecordConfig::sync_s`], seconds.
+pub const DEFAULT_SYNC_S: f64 = 2.0;
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        RecordConfig { file: None, imu_raw: false, imu_level: false, yaw_raw: false, yaw_estimate: false, health: false, sync_s: DEFAULT_SYNC_S }
+    }
 }
 
 impl RecordConfig {
+    /// Check the values that TOML's types do not.
+    pub fn check(&self) -> Result<(), String> {
+        if !self.sync_s.is_finite() || self.sync_s < 0.0 {
+            return Err(format!("key 'record.sync_s': expected seconds ≥ 0 (0 = no fsync), got {}", self.sync_s));
+        }
+        Ok(())
+    }
+
+
     /// Whether anything is recorded.
     pub fn any(&self) -> bool {
         self.file.is_some() && (self.imu_raw || self.imu_level || self.yaw_raw || self.yaw_estimate || self.health)
@@ -204,6 +226,7 @@ impl PipelineFile {
             }
         })?;
         f.params.check().map_err(|e| anyhow!("{}: params.{e}", path.display()))?;
+        f.record.check().map_err(|e| anyhow!("{}: {e}", path.display()))?;
         let base = path.canonicalize().ok().and_then(|p| p.parent().and_then(|d| d.parent()).map(Path::to_path_buf)).unwrap_or_default();
         // Relative paths are relative to the project root.
         let from_root = |p: &mut PathBuf| {

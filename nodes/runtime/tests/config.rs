@@ -1,5 +1,6 @@
 //! `config/pipeline.toml`'s `[state]` table: relative paths resolve against
-//! the project root like the others, and a misspelt key names itself.
+//! the project root like the others, and a misspelt key names itself; and
+//! `[record]`'s fsync interval.
 
 use mountnet_runtime::config::PipelineFile;
 
@@ -30,5 +31,25 @@ fn a_misspelt_state_key_names_the_line_and_key() {
     let root = project("state-bad", &format!("{SOURCE}[state]\nlevel_fil = \"s.json\"\n"));
     let e = format!("{:#}", PipelineFile::load(&root.join("config/pipeline.toml")).unwrap_err());
     assert!(e.contains("pipeline.toml:5") && e.contains("level_fil") && e.contains("level_file"), "{e}");
+    std::fs::remove_dir_all(&root).ok();
+}
+
+#[test]
+fn the_recordings_fsync_interval_defaults_to_2_s_and_is_range_checked() {
+    let root = project("record-sync", &format!("{SOURCE}[record]\nfile = \"r.mcap\"\nimu_raw = true\n"));
+    let cfg = root.join("config/pipeline.toml");
+    assert_eq!(PipelineFile::load(&cfg).unwrap().record.sync_s, mountnet_runtime::config::DEFAULT_SYNC_S);
+    assert_eq!(mountnet_runtime::config::DEFAULT_SYNC_S, 2.0);
+    for (v, ok) in [("0", true), ("0.5", true), ("-1", false), ("nan", false), ("inf", false)] {
+        std::fs::write(&cfg, format!("{SOURCE}[record]\nfile = \"r.mcap\"\nimu_raw = true\nsync_s = {v}\n")).unwrap();
+        match PipelineFile::load(&cfg) {
+            Ok(f) => assert!(ok, "sync_s = {v} was taken: {}", f.record.sync_s),
+            Err(e) => {
+                let e = format!("{e:#}");
+                assert!(!ok, "sync_s = {v}: {e}");
+                assert!(e.contains("pipeline.toml") && e.contains("key 'record.sync_s'") && e.contains("≥ 0"), "{e}");
+            }
+        }
+    }
     std::fs::remove_dir_all(&root).ok();
 }
