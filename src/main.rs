@@ -12,6 +12,7 @@ mod import;
 mod model_args;
 mod plot;
 mod recover;
+mod reset;
 mod run;
 mod train_cmd;
 mod watch;
@@ -49,6 +50,8 @@ enum Command {
     Watch(watch::WatchArgs),
     /// Serve a live web dashboard fed from Zenoh.
     Dashboard(dashboard::DashboardArgs),
+    /// Make a vehicle re-learn its mounting (after a re-mount) over Zenoh, and check that it did.
+    Reset(reset::ResetArgs),
 }
 
 fn main() {
@@ -75,6 +78,7 @@ fn main() {
         Command::BenchFleet(a) => bench_fleet::run(a),
         Command::Watch(a) => watch::run(a),
         Command::Dashboard(a) => dashboard::run(a),
+        Command::Reset(a) => reset::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

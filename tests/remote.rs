@@ -134,7 +134,8 @@ fn acl_lets_dashboards_subscribe_and_query_but_not_publish() {
     let _q = vehicle
         .declare_queryable("mountnet/van-1/status")
         .callback(|q| {
-            let _ = q.reply(q.key_expr().clone(), "{\"vehicle\":\"van-1\"}").wait();
+            let st = mountnet_bridge::StatusJson { vehicle: "van-1".into(), estimate: None, config: String::new(), estimator: "classical".into(), model_hash: String::new(), version: "0".into(), resets: 0 };
+            let _ = q.reply(q.key_expr().clone(), serde_json::to_vec(&st).unwrap()).wait();
         })
         .wait()
         .unwrap();
@@ -154,6 +155,14 @@ fn acl_lets_dashboards_subscribe_and_query_but_not_publish() {
     dash.put("mountnet/van-2/yaw", "{\"yaw_deg\":99.0}").wait().unwrap();
     std::thread::sleep(Duration::from_secs(1));
     assert!(commands.lock().unwrap().is_empty(), "a dashboard's command got through: {:?}", commands.lock().unwrap());
+    // `mountnet reset` with the dashboard's credentials: the status answers, the
+    // command is dropped, and the command says so instead of claiming a reset.
+    let dash_cfg = dir.join("dashboard.json5");
+    std::fs::write(&dash_cfg, "{ transport: { auth: { usrpwd: { user: \"dashboard\", password: \"d-secret\" } } } }").unwrap();
+    let out = Command::new(mountnet_bin()).args(["reset", "--vehicle", "van-1", "--timeout", "1", "--connect", &ep, "--zenoh-config"]).arg(&dash_cfg).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("van-1: the bridge did not pass the reset on within 1 s") && err.contains("access control"), "mountnet reset as a dashboard: {err}");
+    assert!(commands.lock().unwrap().is_empty(), "mountnet reset got through as a dashboard");
     assert_eq!(vehicle_sees_yaw.lock().unwrap().len(), 1, "a dashboard's publication got through");
     // A wrong password cannot join at all.
     assert!(client(&ep, &user("dashboard", "wrong")).is_err(), "wrong password accepted");
@@ -235,6 +244,18 @@ fn bridge_publishes_answers_status_and_resets_alignment() {
     let out = Command::new(mountnet_bin()).args(["watch", "--vehicle", "test-van", "--lines", "--count", "3", "--connect", &ep]).output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success() && text.lines().count() == 3 && text.contains("test-van t="), "watch: {text}\n{}", String::from_utf8_lossy(&out.stderr));
+    // `mountnet reset` puts the same command and checks that it took effect: the
+    // bridge's count of resets goes to 2 and the smoother's count starts again.
+    assert!(wait_until(Duration::from_secs(10), || n_of(&yaw) >= 5), "the estimates did not come back after the first reset");
+    let out = Command::new(mountnet_bin()).args(["reset", "--vehicle", "test-van", "--connect", &ep]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && text.contains("test-van: alignment reset (reset #2 since its bridge started); the estimates restarted"), "mountnet reset: {text}\n{}", String::from_utf8_lossy(&out.stderr));
+    eprintln!("{}", text.trim());
+    assert!(wait_until(Duration::from_secs(5), || log.lock().unwrap().matches("smooth: alignment reset").count() == 2), "the second reset did not reach the smoother:\n{}", log.lock().unwrap());
+    // A vehicle nobody runs: a clear error after the timeout, not a hang.
+    let out = Command::new(mountnet_bin()).args(["reset", "--vehicle", "no-such-van", "--timeout", "1", "--connect", &ep]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("no vehicle 'no-such-van' answered mountnet/no-such-van/status"), "mountnet reset of an unknown vehicle: {err}");
     drop(g);
     std::fs::remove_dir_all(&dir).ok();
 }
