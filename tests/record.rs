@@ -372,3 +372,58 @@ fn recover_errors_are_one_line_and_name_the_file() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("overwrite the input"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_recording_split_in_parts_keeps_every_sample_and_removes_the_oldest_beyond_keep_mb() {
+    let _lock = pipeline_lock();
+    let dir = tmpdir("split");
+    let (cfg, file) = config(&dir, 0.0);
+    // Parts of 30 s of pipeline time: the bundled 87 s drive gives three of about
+    // 0.25 MB; keeping 0.6 MB removes the first when the last is finished.
+    let text = std::fs::read_to_string(&cfg).unwrap().replace("health = true\n", "health = true\nsplit_s = 30\nkeep_mb = 0.6\n");
+    std::fs::write(&cfg, text).unwrap();
+    let run = Command::new(mountnet_bin()).args(["run", "--speed", "0", "--config"]).arg(&cfg).output().unwrap();
+    let log = String::from_utf8_lossy(&run.stderr).into_owned();
+    assert!(run.status.success(), "mountnet run failed:\n{log}");
+    let part = |k: u32| dir.join(format!("recording-{k:04}.mcap"));
+    assert!(!file.exists(), "a split recording writes parts only");
+    for k in 1..=2 {
+        assert!(log.contains(&format!("record: part {} finished", part(k).display())), "part {k}:\n{log}");
+    }
+    let stop = log.lines().find(|l| l.contains("record: stopping")).unwrap_or_else(|| panic!("the recorder did not stop cleanly:\n{log}"));
+    eprintln!("{stop}");
+    assert!(stop.contains(&format!("part 3 of 3, 1 old parts removed by keep_mb, {} finished", part(3).display())) && stop.contains("all parts: /imu/raw 8737,") && stop.contains("0 missing by sequence"), "{stop}");
+    assert!(log.contains(&format!("record: removed the oldest part {}", part(1).display())), "{log}");
+    assert!(!part(1).exists() && part(2).exists() && part(3).exists() && !part(4).exists());
+
+    // Each part that is left is a finished MCAP file of its own, with the
+    // metadata and every channel; together they hold the drive's samples from
+    // where part 2 starts to its end, each once and in order.
+    let original = read_drive(&root().join(DRIVE), &CsvOptions::default()).unwrap();
+    let mut samples = Vec::new();
+    let mut sizes = Vec::new();
+    for k in 2..=3 {
+        let v = python_check(&part(k));
+        assert_eq!(v["finished"], true, "part {k}");
+        check_metadata(&v, &cfg);
+        for topic in ["/imu/raw", "/imu/level", "/yaw/raw", "/yaw/estimate"] {
+            assert!(count(&v, topic) > 0, "part {k}: no {topic}: {}", v["topics"]);
+        }
+        let d = read_drive_mcap_report(&part(k)).unwrap();
+        assert!(d.truncated.is_none());
+        samples.extend(d.drive.samples);
+        sizes.push(std::fs::metadata(part(k)).unwrap().len());
+    }
+    let start = original.samples.iter().position(|s| s.t_ns == samples[0].t_ns).expect("part 2 starts on a sample of the drive");
+    // Part 2 starts 30 s into the drive: at the first sample from then on, or a
+    // few samples earlier that the loop took in after a later level message.
+    let t30 = original.samples[0].t_ns + 30_000_000_000;
+    let first = original.samples.iter().find(|s| s.t_ns >= t30).unwrap().t_ns;
+    assert!(samples[0].t_ns <= first && samples[0].t_ns + 200_000_000 > t30, "part 2 starts {} ns into the drive", samples[0].t_ns - original.samples[0].t_ns);
+    assert_eq!(samples.len(), original.samples.len() - start);
+    for (a, b) in samples.iter().zip(&original.samples[start..]) {
+        assert_eq!((a.t_ns, a.acc, a.gyro), (b.t_ns, b.acc, b.gyro));
+    }
+    assert!(sizes.iter().sum::<u64>() <= 600_000, "the parts kept take {sizes:?} bytes, more than keep_mb");
+    std::fs::remove_dir_all(&dir).ok();
+}

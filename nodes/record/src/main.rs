@@ -15,12 +15,13 @@
 //! `<stem>.<n>.mcap` first, never overwritten.
 
 mod json;
+mod parts;
 mod recorder;
 mod sync;
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -34,6 +35,7 @@ use mountnet_model::ModelIdentity;
 use mountnet_runtime::bus::{open_node, BusPublisher, BusSubscriber, HEALTH};
 use mountnet_runtime::config::PipelineFile;
 
+use parts::FileParts;
 use recorder::{Edge, Recorder};
 use sync::Syncer;
 
@@ -89,23 +91,6 @@ fn metadata(node_config: &Path, node_text: &str, cfg: &PipelineFile) -> Result<V
     Ok(vec![("pipeline".to_string(), pipeline), ("build".to_string(), build)])
 }
 
-/// Move an existing `path` aside to the first free `<stem>.<n>.<ext>`; returns where.
-fn move_aside(path: &Path) -> Result<Option<PathBuf>> {
-    if !path.exists() {
-        return Ok(None);
-    }
-    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let ext = path.extension().map(|s| format!(".{}", s.to_string_lossy())).unwrap_or_default();
-    for n in 1.. {
-        let to = path.with_file_name(format!("{stem}.{n}{ext}"));
-        if !to.exists() {
-            std::fs::rename(path, &to).with_context(|| format!("{}: cannot move the existing file aside to {}", path.display(), to.display()))?;
-            return Ok(Some(to));
-        }
-    }
-    unreachable!()
-}
-
 /// The subscribers of the recorded edges.
 #[derive(Default)]
 struct Subs {
@@ -117,12 +102,18 @@ struct Subs {
 }
 
 impl Subs {
-    /// Consume the wake-ups of `e` and hand what is buffered on it to the recorder.
-    fn drain<W: Write + std::io::Seek>(&self, e: Edge, rec: &mut Recorder<W>) -> Result<usize> {
+    /// Consume the wake-ups of `e` and hand what is buffered on it to the recorder,
+    /// starting the next part first where a message is due in it.
+    fn drain(&self, e: Edge, rec: &mut Recorder<BufWriter<File>>, files: &mut FileParts) -> Result<usize> {
         macro_rules! go {
             ($sub:expr, $f:ident) => {
                 match &$sub {
-                    Some(s) => s.ack_and_drain(|m| rec.$f(m)),
+                    Some(s) => s.ack_and_drain(|m| {
+                        if rec.split_due(m.t_ns) {
+                            next_part(rec, files, m.t_ns)?;
+                        }
+                        rec.$f(m)
+                    }),
                     None => Ok(0),
                 }
             };
@@ -158,6 +149,16 @@ impl Subs {
     }
 }
 
+/// Finish the open part and go on in a new one, from the message at `t_ns`.
+fn next_part(rec: &mut Recorder<BufWriter<File>>, files: &mut FileParts, t_ns: u64) -> Result<()> {
+    let done = files.current().to_path_buf();
+    let out = files.open_next()?;
+    let old = rec.start_part(out, t_ns).with_context(|| format!("{}: cannot start the next part", files.current().display()))?;
+    let (_, bytes) = files.close(old, &done)?;
+    eprintln!("record: part {} finished ({bytes} bytes); recording on in {}", done.display(), files.current().display());
+    Ok(())
+}
+
 fn run(args: Args) -> Result<()> {
     let text = std::fs::read_to_string(&args.config).map_err(|e| anyhow!("{}: cannot read: {e}", args.config.display()))?;
     let cfg = PipelineFile::load(&args.config).map_err(mountnet_runtime::node::permanent)?;
@@ -168,9 +169,6 @@ fn run(args: Args) -> Result<()> {
     };
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create the folder", dir.display()))?;
-    }
-    if let Some(to) = move_aside(&path)? {
-        eprintln!("record: moved the existing {} aside to {}", path.display(), to.display());
     }
     let node = open_node("record")?;
     let mut subs = Subs::default();
@@ -195,19 +193,15 @@ fn run(args: Args) -> Result<()> {
     let mut health = Health::default();
     health.set_node("record");
     // The file is created once the node is up, so a node that cannot start leaves no file.
-    let file = File::create(&path).with_context(|| format!("{}: cannot create", path.display()))?;
-    // The file's name (and the moved-aside one's) survive a power cut once the folder is flushed.
-    if let Err(e) = mountnet_core::durable::sync_folder_of(&path) {
-        eprintln!("record: warning: {}: cannot flush its folder to disk ({e}); a power cut may lose the file's name", path.display());
-    }
+    let mut files = FileParts::new(path.clone(), rc.split_s > 0.0, rc.keep_mb);
+    let out = files.open_next()?;
     let mut syncer = match rc.sync_s {
-        s if s > 0.0 => {
-            let handle = file.try_clone().with_context(|| format!("{}: cannot open it a second time for fsync", path.display()))?;
-            Some(Syncer::start(Duration::from_secs_f64(s), path.display().to_string(), move || handle.sync_data()).context("cannot start the fsync thread")?)
-        }
+        s if s > 0.0 => Some(Syncer::start(Duration::from_secs_f64(s), path.display().to_string(), |f: File| f.sync_data()).context("cannot start the fsync thread")?),
         _ => None,
     };
-    let mut rec = Recorder::new(BufWriter::with_capacity(1 << 16, file), &edges, metadata(&args.config, &text, &cfg)?).with_context(|| format!("{}: cannot start the recording", path.display()))?;
+    let mut rec = Recorder::new(out, &edges, metadata(&args.config, &text, &cfg)?)
+        .with_context(|| format!("{}: cannot start the recording", files.current().display()))?
+        .split_every(Duration::from_secs_f64(rc.split_s));
 
     // One WaitSet over the event listeners of every recorded edge: the loop sleeps until a
     // message arrives on any of them (no busy polling, no edge waits on another), then
@@ -220,7 +214,7 @@ fn run(args: Args) -> Result<()> {
         guards.push(waitset.attach_notification(l).map_err(|e| anyhow!("cannot attach a listener to the WaitSet: {e:?}"))?);
     }
     let topics: Vec<&str> = edges.iter().map(|e| e.topic()).collect();
-    eprintln!("record: ready ({} ← {})", path.display(), topics.join(", "));
+    eprintln!("record: ready ({} ← {})", files.current().display(), topics.join(", "));
 
     let mut last_report = Instant::now();
     let mut at_report = 0u64;
@@ -236,12 +230,12 @@ fn run(args: Args) -> Result<()> {
                 break;
             }
             for &e in &edges {
-                subs.drain(e, &mut rec)?;
+                subs.drain(e, &mut rec, &mut files)?;
             }
             let now = Instant::now();
             if rec.flush_if_due(now)? {
                 if let Some(s) = &mut syncer {
-                    s.after_write(now);
+                    s.after_write(now, || files.handle());
                 }
             }
             if now.duration_since(last_report) >= Duration::from_secs(1) {
@@ -261,7 +255,7 @@ fn run(args: Args) -> Result<()> {
         }
         // Stopping (SIGTERM/SIGINT): take what is still buffered, then finish the file.
         for &e in &edges {
-            subs.drain(e, &mut rec)?;
+            subs.drain(e, &mut rec, &mut files)?;
         }
         Ok(())
     })();
@@ -278,15 +272,19 @@ fn run(args: Args) -> Result<()> {
             Ok(_) => "the file was finished",
             Err(_) => "the file is unfinished: repair it with `mountnet recover`",
         };
-        return Err(e.context(format!("{}: recording stopped ({how})", path.display())));
+        return Err(e.context(format!("{}: recording stopped ({how})", files.current().display())));
     }
     let summary = rec.summary();
     let missing = rec.missing();
-    let out = rec.finish().with_context(|| format!("{}: cannot finish", path.display()))?;
-    let file = out.into_inner().map_err(|e| anyhow!("{}: cannot write: {}", path.display(), e.error()))?;
-    file.sync_all().with_context(|| format!("{}: cannot sync", path.display()))?;
-    let bytes = file.metadata().map(|m| m.len()).unwrap_or(0);
-    eprintln!("record: stopping ({} finished, {bytes} bytes: {summary}; {missing} missing by sequence; {synced})", path.display());
+    let last = files.current().to_path_buf();
+    let out = rec.finish().with_context(|| format!("{}: cannot finish", last.display()))?;
+    let (_, bytes) = files.close(out, &last)?;
+    let (parts, all) = match (files.opened, files.removed) {
+        (_, _) if rc.split_s == 0.0 => (String::new(), ":"),
+        (n, 0) => (format!("part {n} of {n}, "), "; all parts:"),
+        (n, r) => (format!("part {n} of {n}, {r} old parts removed by keep_mb, "), "; all parts:"),
+    };
+    eprintln!("record: stopping ({parts}{} finished, {bytes} bytes{all} {summary}; {missing} missing by sequence; {synced})", last.display());
     Ok(())
 }
 
@@ -304,21 +302,5 @@ mod tests {
         assert_eq!(id.model, "classical");
         assert_eq!(id.weights.to_string(), "none (classical estimator has no weights)");
         assert_eq!(id.to_string(), "classical (no weights)");
-    }
-
-    #[test]
-    fn an_existing_file_is_moved_aside_not_overwritten() {
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos();
-        let d = std::env::temp_dir().join(format!("mountnet-record-aside-{}-{nanos}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
-        let p = d.join("run.mcap");
-        assert_eq!(move_aside(&p).unwrap(), None);
-        std::fs::write(&p, "first").unwrap();
-        assert_eq!(move_aside(&p).unwrap(), Some(d.join("run.1.mcap")));
-        std::fs::write(&p, "second").unwrap();
-        assert_eq!(move_aside(&p).unwrap(), Some(d.join("run.2.mcap")));
-        assert_eq!(std::fs::read_to_string(d.join("run.1.mcap")).unwrap(), "first");
-        assert!(!p.exists());
-        std::fs::remove_dir_all(&d).unwrap();
     }
 }

@@ -97,23 +97,81 @@ pub struct Recorder<W: Write + Seek> {
     pub t_ns: u64,
     unflushed: u64,
     last_flush: Instant,
+    /// What every part starts with: the metadata records and the edges' channels.
+    metadata: Vec<(String, BTreeMap<String, String>)>,
+    edges: Vec<Edge>,
+    /// [`Recorder::split_every`] in ns (0 = one file), and where the open part
+    /// ends on the pipeline clock (set by the first message).
+    split_ns: u64,
+    part_end_ns: Option<u64>,
+}
+
+/// A part's JSON MCAP writer: metadata records first (so a file cut short
+/// still carries them), then one channel per edge, all of it flushed.
+fn start_file<W: Write + Seek>(out: W, edges: &[Edge], metadata: &[(String, BTreeMap<String, String>)]) -> Result<(JsonMcapWriter<W>, [Option<u16>; 5])> {
+    let mut w = JsonMcapWriter::new(out)?;
+    for (name, m) in metadata {
+        w.write_metadata(name, m.clone())?;
+    }
+    let mut channels = [None; 5];
+    for &e in edges {
+        let (name, schema) = e.schema();
+        channels[e as usize] = Some(w.add_topic(e.topic(), name, schema)?);
+    }
+    w.flush()?;
+    Ok((w, channels))
 }
 
 impl<W: Write + Seek> Recorder<W> {
     /// Start the file: metadata records first (so a file cut short still carries them),
     /// then one channel per edge; all of it is flushed before the first message.
     pub fn new(out: W, edges: &[Edge], metadata: Vec<(String, BTreeMap<String, String>)>) -> Result<Self> {
-        let mut w = JsonMcapWriter::new(out)?;
-        for (name, m) in metadata {
-            w.write_metadata(&name, m)?;
+        let (w, channels) = start_file(out, edges, &metadata)?;
+        Ok(Recorder {
+            w,
+            channels,
+            counts: [0; 5],
+            gaps: Default::default(),
+            t_ns: 0,
+            unflushed: 0,
+            last_flush: Instant::now(),
+            metadata,
+            edges: edges.to_vec(),
+            split_ns: 0,
+            part_end_ns: None,
+        })
+    }
+
+    /// Split the recording into parts of `every` of pipeline time each (zero =
+    /// one file). The first part starts at the first message; a message at or
+    /// past a part's end belongs to the next part ([`Recorder::split_due`]).
+    pub fn split_every(mut self, every: Duration) -> Self {
+        self.split_ns = every.as_nanos() as u64;
+        self
+    }
+
+    /// Whether a message at pipeline time `t_ns` belongs to a new part: call
+    /// [`Recorder::start_part`] before writing it.
+    pub fn split_due(&self, t_ns: u64) -> bool {
+        self.part_end_ns.is_some_and(|end| t_ns >= end)
+    }
+
+    /// Finish the open part (summary and footer) and go on in `out`, which
+    /// starts like the first part; returns the finished part's writer. `t_ns`
+    /// is the pipeline time of the message that starts it. The message counts
+    /// and sequence checks go on across parts.
+    pub fn start_part(&mut self, out: W, t_ns: u64) -> Result<W> {
+        let (w, channels) = start_file(out, &self.edges, &self.metadata)?;
+        self.channels = channels;
+        let old = std::mem::replace(&mut self.w, w);
+        if let (Some(end), true) = (self.part_end_ns, self.split_ns > 0) {
+            // The first end after t_ns, on the grid that the first message set.
+            let k = t_ns.saturating_sub(end) / self.split_ns + 1;
+            self.part_end_ns = Some(end + k * self.split_ns);
         }
-        let mut channels = [None; 5];
-        for &e in edges {
-            let (name, schema) = e.schema();
-            channels[e as usize] = Some(w.add_topic(e.topic(), name, schema)?);
-        }
-        w.flush()?;
-        Ok(Recorder { w, channels, counts: [0; 5], gaps: Default::default(), t_ns: 0, unflushed: 0, last_flush: Instant::now() })
+        self.unflushed = 0;
+        self.last_flush = Instant::now();
+        old.finish().context("finishing the recording's part")
     }
 
     fn put<T: serde::Serialize>(&mut self, e: Edge, t_ns: u64, seq: u64, msg: &T) -> Result<()> {
@@ -123,6 +181,9 @@ impl<W: Write + Seek> Recorder<W> {
             if missed > 0 {
                 eprintln!("record: {missed} message(s) missing on {} before seq {seq}", e.service());
             }
+        }
+        if self.split_ns > 0 && self.part_end_ns.is_none() {
+            self.part_end_ns = Some(t_ns.saturating_add(self.split_ns));
         }
         self.w.write(ch, t_ns, seq, msg).with_context(|| format!("writing a {} message", e.topic()))?;
         self.counts[e as usize] += 1;
@@ -267,5 +328,47 @@ mod tests {
         assert_eq!(rec.messages["/imu/raw"], 1000, "{rec:?}");
         assert_eq!(rec.metadata, 1);
         std::fs::remove_file(&p).unwrap();
+    }
+
+    #[test]
+    fn a_split_recording_is_parts_each_finished_on_the_pipeline_clock() {
+        // Samples every 0.1 s from t = 3 s to 27 s, then a gap to 45 s; parts of 10 s
+        // counted from the first message: [3, 13), [13, 23), [23, 33), then 45 s is in [43, 53).
+        let paths: Vec<_> = (0..4).map(|k| tmp(&format!("part{k}"))).collect();
+        let open = |k: usize| BufWriter::new(File::create(&paths[k]).unwrap());
+        let mut r = Recorder::new(open(0), &[Edge::ImuRaw, Edge::ImuLevel], meta()).unwrap().split_every(Duration::from_secs(10));
+        let mut part = 0;
+        let ts: Vec<u64> = (30..270).chain(450..460).collect();
+        for &i in &ts {
+            let t_ns = i * 100_000_000;
+            if r.split_due(t_ns) {
+                part += 1;
+                r.start_part(open(part), t_ns).unwrap().flush().unwrap();
+            }
+            r.imu_raw(&ImuSample { t_ns, ..imu(i) }).unwrap();
+            r.imu_level(&LevelSample { t_ns, seq: i, ..Default::default() }).unwrap();
+        }
+        // The sequence check runs on across parts: the one gap is the real one (imu and level).
+        assert_eq!(r.missing(), 2 * (450 - 270));
+        r.finish().unwrap().flush().unwrap();
+        assert_eq!(part, 3);
+        assert_eq!(r_counts(&paths), [100, 100, 40, 10]);
+        for (k, p) in paths.iter().enumerate() {
+            let rec = recovered(p);
+            assert!(rec.had_footer && rec.tail_bytes == 0 && rec.damaged_records == 0, "part {k}: {rec:?}");
+            assert_eq!((rec.schemas, rec.channels, rec.metadata), (2, 2, 1), "part {k} starts like the first");
+            assert_eq!(rec.messages["/imu/level"], rec.messages["/imu/raw"], "part {k}");
+            let d = read_drive_mcap_report(p).unwrap().drive;
+            let (first, last) = (d.samples[0].t_ns / 100_000_000, d.samples.last().unwrap().t_ns / 100_000_000);
+            let want = [(30, 129), (130, 229), (230, 269), (450, 459)][k];
+            assert_eq!((first, last), want, "part {k}");
+        }
+        for p in &paths {
+            std::fs::remove_file(p).unwrap();
+        }
+    }
+
+    fn r_counts(paths: &[std::path::PathBuf]) -> Vec<usize> {
+        paths.iter().map(|p| read_drive_mcap_report(p).unwrap().drive.samples.len()).collect()
     }
 }

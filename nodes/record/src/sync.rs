@@ -54,9 +54,10 @@ impl fmt::Display for SyncReport {
     }
 }
 
-/// Runs a sync on its own thread when asked, at most once per interval.
-pub struct Syncer {
-    tx: Option<SyncSender<()>>,
+/// Runs a sync on its own thread when asked, at most once per interval. Each
+/// ask hands the thread a `T`: a handle on the file open at that moment.
+pub struct Syncer<T> {
+    tx: Option<SyncSender<T>>,
     tally: Arc<Tally>,
     thread: Option<JoinHandle<()>>,
     interval: Duration,
@@ -64,19 +65,19 @@ pub struct Syncer {
     skipped: u64,
 }
 
-impl Syncer {
-    /// Start the thread. `sync` flushes the recording (`File::sync_data` on a clone
-    /// of its handle); a failure is printed with `what`, counted, and the recording
-    /// goes on.
-    pub fn start(interval: Duration, what: String, mut sync: impl FnMut() -> io::Result<()> + Send + 'static) -> io::Result<Syncer> {
+impl<T: Send + 'static> Syncer<T> {
+    /// Start the thread. `sync` flushes the recording (`File::sync_data` on a
+    /// second handle on it); a failure is printed with `what`, counted, and the
+    /// recording goes on.
+    pub fn start(interval: Duration, what: String, mut sync: impl FnMut(T) -> io::Result<()> + Send + 'static) -> io::Result<Syncer<T>> {
         // One ask can wait while a sync runs; more would only repeat it.
-        let (tx, rx) = sync_channel::<()>(1);
+        let (tx, rx) = sync_channel::<T>(1);
         let tally = Arc::new(Tally::default());
         let t = Arc::clone(&tally);
         let thread = std::thread::Builder::new().name("record-sync".into()).spawn(move || {
-            while rx.recv().is_ok() {
+            while let Ok(handle) = rx.recv() {
                 let start = Instant::now();
-                match sync() {
+                match sync(handle) {
                     Ok(()) => {
                         t.done.fetch_add(1, Ordering::Relaxed);
                         t.slowest_us.fetch_max(start.elapsed().as_micros() as u64, Ordering::Relaxed);
@@ -91,21 +92,29 @@ impl Syncer {
         Ok(Syncer { tx: Some(tx), tally, thread: Some(thread), interval, last: None, skipped: 0 })
     }
 
-    /// Call after data was handed to the OS: asks for a sync when `interval` has
-    /// passed since the last ask (or there was none). Never blocks. Returns whether
-    /// it asked.
-    pub fn after_write(&mut self, now: Instant) -> bool {
+    /// Call after data was handed to the OS: asks for a sync of what `handle`
+    /// gives when `interval` has passed since the last ask (or there was none).
+    /// Never blocks. Returns whether it asked.
+    pub fn after_write(&mut self, now: Instant, handle: impl FnOnce() -> io::Result<T>) -> bool {
         if self.last.is_some_and(|l| now.duration_since(l) < self.interval) {
             return false;
         }
         self.last = Some(now);
-        match self.tx.as_ref().map(|tx| tx.try_send(())) {
+        let h = match handle() {
+            Ok(h) => h,
+            Err(e) => {
+                self.tally.failed.fetch_add(1, Ordering::Relaxed);
+                eprintln!("record: warning: cannot sync to disk (no second handle on the file: {e}); recording on");
+                return false;
+            }
+        };
+        match self.tx.as_ref().map(|tx| tx.try_send(h)) {
             Some(Ok(())) => true,
-            Some(Err(TrySendError::Full(()))) => {
+            Some(Err(TrySendError::Full(_))) => {
                 self.skipped += 1;
                 false
             }
-            Some(Err(TrySendError::Disconnected(()))) | None => false,
+            Some(Err(TrySendError::Disconnected(_))) | None => false,
         }
     }
 
@@ -130,25 +139,29 @@ mod tests {
     use super::*;
     use std::sync::mpsc::channel;
 
+    fn ok() -> io::Result<()> {
+        Ok(())
+    }
+
     #[test]
     fn a_sync_is_asked_for_at_most_once_per_interval() {
         // Each sync reports that it ran, so that the test asks again only after it.
         let (ran, has_run) = channel::<()>();
-        let mut s = Syncer::start(Duration::from_secs(2), "t.mcap".into(), move || {
+        let mut s = Syncer::start(Duration::from_secs(2), "t.mcap".into(), move |()| {
             ran.send(()).unwrap();
             Ok(())
         })
         .unwrap();
         let t0 = Instant::now();
         let at = |ms: u64| t0 + Duration::from_millis(ms);
-        assert!(s.after_write(at(0)), "the first write asks at once");
+        assert!(s.after_write(at(0), ok), "the first write asks at once");
         has_run.recv().unwrap();
-        assert!(!s.after_write(at(500)));
-        assert!(!s.after_write(at(1999)));
-        assert!(s.after_write(at(2000)));
+        assert!(!s.after_write(at(500), ok));
+        assert!(!s.after_write(at(1999), ok));
+        assert!(s.after_write(at(2000), ok));
         has_run.recv().unwrap();
-        assert!(!s.after_write(at(3000)));
-        assert!(s.after_write(at(4500)));
+        assert!(!s.after_write(at(3000), ok));
+        assert!(s.after_write(at(4500), ok));
         let r = s.stop();
         assert_eq!((r.done, r.failed, r.skipped), (3, 0, 0), "{r}");
         assert!(has_run.try_recv().is_ok(), "stop waits for the sync asked for last");
@@ -161,18 +174,18 @@ mod tests {
         // waits in the queue and the rest are counted as skipped.
         let (go, wait) = channel::<()>();
         let (started, is_started) = channel::<()>();
-        let mut s = Syncer::start(Duration::from_millis(1), "t.mcap".into(), move || {
+        let mut s = Syncer::start(Duration::from_millis(1), "t.mcap".into(), move |()| {
             started.send(()).unwrap();
             wait.recv().unwrap();
             Ok(())
         })
         .unwrap();
         let t0 = Instant::now();
-        assert!(s.after_write(t0));
+        assert!(s.after_write(t0, ok));
         is_started.recv().unwrap();
-        assert!(s.after_write(t0 + Duration::from_millis(10)), "one ask is queued");
-        assert!(!s.after_write(t0 + Duration::from_millis(20)), "a third is dropped");
-        assert!(!s.after_write(t0 + Duration::from_millis(30)));
+        assert!(s.after_write(t0 + Duration::from_millis(10), ok), "one ask is queued");
+        assert!(!s.after_write(t0 + Duration::from_millis(20), ok), "a third is dropped");
+        assert!(!s.after_write(t0 + Duration::from_millis(30), ok));
         go.send(()).unwrap();
         is_started.recv().unwrap();
         go.send(()).unwrap();
@@ -183,9 +196,9 @@ mod tests {
 
     #[test]
     fn a_failing_sync_is_counted_and_the_recording_goes_on() {
-        let mut s = Syncer::start(Duration::ZERO, "t.mcap".into(), || Err(io::Error::other("the disk is gone"))).unwrap();
+        let mut s = Syncer::start(Duration::ZERO, "t.mcap".into(), |()| Err(io::Error::other("the disk is gone"))).unwrap();
         let t0 = Instant::now();
-        assert!(s.after_write(t0));
+        assert!(s.after_write(t0, ok));
         let r = s.stop();
         assert_eq!((r.done, r.failed), (0, 1), "{r}");
         assert!(r.to_string().starts_with("synced to disk 0 times") && r.to_string().contains(", 1 failed"), "{r}");

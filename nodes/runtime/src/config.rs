@@ -108,6 +108,12 @@ pub struct RecordConfig {
     /// power cut loses at most about this much more than a kill -9 does; 0 =
     /// leave it to the OS, which may hold written data in memory for 30 s.
     pub sync_s: f64,
+    /// Start a new file (a part, `<stem>-0001.mcap`, `-0002`, …) every this many
+    /// seconds of pipeline time, each finished and readable on its own; 0 = one file.
+    pub split_s: f64,
+    /// With `split_s`: remove the oldest parts while the finished ones take more
+    /// than this many MB; 0 = keep them all.
+    pub keep_mb: f64,
 }
 
 /// The default of [`RecordConfig::sync_s`], seconds.
@@ -115,7 +121,7 @@ pub const DEFAULT_SYNC_S: f64 = 2.0;
 
 impl Default for RecordConfig {
     fn default() -> Self {
-        RecordConfig { file: None, imu_raw: false, imu_level: false, yaw_raw: false, yaw_estimate: false, health: false, sync_s: DEFAULT_SYNC_S }
+        RecordConfig { file: None, imu_raw: false, imu_level: false, yaw_raw: false, yaw_estimate: false, health: false, sync_s: DEFAULT_SYNC_S, split_s: 0.0, keep_mb: 0.0 }
     }
 }
 
@@ -124,6 +130,15 @@ impl RecordConfig {
     pub fn check(&self) -> Result<(), String> {
         if !self.sync_s.is_finite() || self.sync_s < 0.0 {
             return Err(format!("key 'record.sync_s': expected seconds ≥ 0 (0 = no fsync), got {}", self.sync_s));
+        }
+        if !self.split_s.is_finite() || !(self.split_s == 0.0 || self.split_s >= 1.0) {
+            return Err(format!("key 'record.split_s': expected 0 (one file) or seconds ≥ 1, got {}", self.split_s));
+        }
+        if !self.keep_mb.is_finite() || self.keep_mb < 0.0 {
+            return Err(format!("key 'record.keep_mb': expected MB ≥ 0 (0 = keep every part), got {}", self.keep_mb));
+        }
+        if self.keep_mb > 0.0 && self.split_s == 0.0 {
+            return Err("key 'record.keep_mb': needs record.split_s > 0 (one file is never removed)".to_string());
         }
         Ok(())
     }

@@ -53,3 +53,27 @@ fn the_recordings_fsync_interval_defaults_to_2_s_and_is_range_checked() {
     }
     std::fs::remove_dir_all(&root).ok();
 }
+
+#[test]
+fn split_s_and_keep_mb_are_range_checked_and_keep_mb_needs_split_s() {
+    let root = project("record-split", SOURCE);
+    let cfg = root.join("config/pipeline.toml");
+    let cases = [
+        ("", None),
+        ("split_s = 600\nkeep_mb = 500", None),
+        ("split_s = 0.5", Some("key 'record.split_s'")),
+        ("split_s = -1", Some("key 'record.split_s'")),
+        ("split_s = 60\nkeep_mb = -1", Some("key 'record.keep_mb'")),
+        ("split_s = 60\nkeep_mb = nan", Some("key 'record.keep_mb'")),
+        ("keep_mb = 100", Some("needs record.split_s")),
+    ];
+    for (extra, want) in cases {
+        std::fs::write(&cfg, format!("{SOURCE}[record]\nfile = \"r.mcap\"\nimu_raw = true\n{extra}\n")).unwrap();
+        match (PipelineFile::load(&cfg), want) {
+            (Ok(f), None) => assert!(f.record.check().is_ok()),
+            (Err(e), Some(w)) => assert!(format!("{e:#}").contains(w), "{extra}: {e:#}"),
+            (r, w) => panic!("{extra}: got {:?}, wanted an error with {w:?}", r.map(|f| f.record)),
+        }
+    }
+    std::fs::remove_dir_all(&root).ok();
+}
