@@ -392,7 +392,7 @@ fn a_recording_split_in_parts_keeps_every_sample_and_removes_the_oldest_beyond_k
     }
     let stop = log.lines().find(|l| l.contains("record: stopping")).unwrap_or_else(|| panic!("the recorder did not stop cleanly:\n{log}"));
     eprintln!("{stop}");
-    assert!(stop.contains(&format!("part 3 of 3, 1 old parts removed by keep_mb, {} finished", part(3).display())) && stop.contains("all parts: /imu/raw 8737,") && stop.contains("0 missing by sequence"), "{stop}");
+    assert!(stop.contains(&format!("3 parts written, 1 old part removed by keep_mb, the last {} finished", part(3).display())) && stop.contains("all parts: /imu/raw 8737,") && stop.contains("0 missing by sequence"), "{stop}");
     assert!(log.contains(&format!("record: removed the oldest part {}", part(1).display())), "{log}");
     assert!(!part(1).exists() && part(2).exists() && part(3).exists() && !part(4).exists());
 

@@ -12,7 +12,9 @@
 //!
 //! If the output file already exists (a previous run, or this node's previous
 //! life before the launcher restarted it), it is moved aside to
-//! `<stem>.<n>.mcap` first, never overwritten.
+//! `<stem>.<n>.mcap` first, never overwritten. With `[record] split_s` the
+//! recording is a series of finished parts instead, and `keep_mb` bounds
+//! their size on disk ([`parts`]).
 
 mod json;
 mod parts;
@@ -154,7 +156,7 @@ fn next_part(rec: &mut Recorder<BufWriter<File>>, files: &mut FileParts, t_ns: u
     let done = files.current().to_path_buf();
     let out = files.open_next()?;
     let old = rec.start_part(out, t_ns).with_context(|| format!("{}: cannot start the next part", files.current().display()))?;
-    let (_, bytes) = files.close(old, &done)?;
+    let bytes = files.close(old, &done)?;
     eprintln!("record: part {} finished ({bytes} bytes); recording on in {}", done.display(), files.current().display());
     Ok(())
 }
@@ -278,11 +280,12 @@ fn run(args: Args) -> Result<()> {
     let missing = rec.missing();
     let last = files.current().to_path_buf();
     let out = rec.finish().with_context(|| format!("{}: cannot finish", last.display()))?;
-    let (_, bytes) = files.close(out, &last)?;
+    let bytes = files.close(out, &last)?;
+    let plural = |n: u32, what: &str| format!("{n} {what}{}", if n == 1 { "" } else { "s" });
     let (parts, all) = match (files.opened, files.removed) {
         (_, _) if rc.split_s == 0.0 => (String::new(), ":"),
-        (n, 0) => (format!("part {n} of {n}, "), "; all parts:"),
-        (n, r) => (format!("part {n} of {n}, {r} old parts removed by keep_mb, "), "; all parts:"),
+        (n, 0) => (format!("{} written, the last ", plural(n, "part")), "; all parts:"),
+        (n, r) => (format!("{} written, {} removed by keep_mb, the last ", plural(n, "part"), plural(r, "old part")), "; all parts:"),
     };
     eprintln!("record: stopping ({parts}{} finished, {bytes} bytes{all} {summary}; {missing} missing by sequence; {synced})", last.display());
     Ok(())

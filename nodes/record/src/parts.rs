@@ -112,8 +112,8 @@ impl FileParts {
 
     /// A finished file's writer (summary and footer written): write it out and
     /// flush it to disk; then, with `keep_mb`, remove the oldest parts beyond it.
-    /// Returns the file's path and size.
-    pub fn close(&mut self, w: BufWriter<File>, path: &Path) -> Result<(PathBuf, u64)> {
+    /// Returns the file's size.
+    pub fn close(&mut self, w: BufWriter<File>, path: &Path) -> Result<u64> {
         if self.open.as_ref().is_some_and(|(p, _)| p == path) {
             self.open = None;
         }
@@ -123,7 +123,7 @@ impl FileParts {
         if self.split && self.keep_bytes > 0 {
             self.remove_oldest()?;
         }
-        Ok((path.to_path_buf(), bytes))
+        Ok(bytes)
     }
 
     /// Remove the oldest parts while the finished ones (all but the open one)
@@ -219,8 +219,7 @@ mod tests {
             let p = parts.current().to_path_buf();
             w.write_all(&[1u8; 400]).unwrap();
             names.push(p.file_name().unwrap().to_string_lossy().into_owned());
-            let (closed, bytes) = parts.close(w, &p).unwrap();
-            assert_eq!((closed, bytes), (p, 400));
+            assert_eq!(parts.close(w, &p).unwrap(), 400);
         }
         assert_eq!(names, ["run-0008.mcap", "run-0009.mcap", "run-0010.mcap", "run-0011.mcap"]);
         // 300 + 4 × 400 bytes were written; the oldest went while the rest exceeded 1000.

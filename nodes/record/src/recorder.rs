@@ -164,7 +164,7 @@ impl<W: Write + Seek> Recorder<W> {
         let (w, channels) = start_file(out, &self.edges, &self.metadata)?;
         self.channels = channels;
         let old = std::mem::replace(&mut self.w, w);
-        if let (Some(end), true) = (self.part_end_ns, self.split_ns > 0) {
+        if let Some(end) = self.part_end_ns {
             // The first end after t_ns, on the grid that the first message set.
             let k = t_ns.saturating_sub(end) / self.split_ns + 1;
             self.part_end_ns = Some(end + k * self.split_ns);
