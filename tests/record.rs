@@ -377,12 +377,16 @@ fn recover_errors_are_one_line_and_name_the_file() {
 fn a_recording_split_in_parts_keeps_every_sample_and_removes_the_oldest_beyond_keep_mb() {
     let _lock = pipeline_lock();
     let dir = tmpdir("split");
-    let (cfg, file) = config(&dir, 0.0);
+    // At 4× real time (22 s): as fast as possible, the raw samples run ahead of the
+    // estimates by tens of seconds of pipeline time, and a part then holds raw
+    // samples and estimates of different times (each message goes into the part
+    // open when it arrives).
+    let (cfg, file) = config(&dir, 4.0);
     // Parts of 30 s of pipeline time: the bundled 87 s drive gives three of about
     // 0.25 MB; keeping 0.6 MB removes the first when the last is finished.
     let text = std::fs::read_to_string(&cfg).unwrap().replace("health = true\n", "health = true\nsplit_s = 30\nkeep_mb = 0.6\n");
     std::fs::write(&cfg, text).unwrap();
-    let run = Command::new(mountnet_bin()).args(["run", "--speed", "0", "--config"]).arg(&cfg).output().unwrap();
+    let run = Command::new(mountnet_bin()).args(["run", "--config"]).arg(&cfg).output().unwrap();
     let log = String::from_utf8_lossy(&run.stderr).into_owned();
     assert!(run.status.success(), "mountnet run failed:\n{log}");
     let part = |k: u32| dir.join(format!("recording-{k:04}.mcap"));
@@ -406,8 +410,13 @@ fn a_recording_split_in_parts_keeps_every_sample_and_removes_the_oldest_beyond_k
         let v = python_check(&part(k));
         assert_eq!(v["finished"], true, "part {k}");
         check_metadata(&v, &cfg);
+        // Every edge is in the part, and (in real time, give or take a window's 5 s)
+        // from the same 30 s of the drive.
         for topic in ["/imu/raw", "/imu/level", "/yaw/raw", "/yaw/estimate"] {
             assert!(count(&v, topic) > 0, "part {k}: no {topic}: {}", v["topics"]);
+            let (first, last) = (v["topics"][topic]["first_t_ns"].as_u64().unwrap() as f64 * 1e-9, v["topics"][topic]["last_t_ns"].as_u64().unwrap() as f64 * 1e-9);
+            let (start, end) = (30.0 * (k - 1) as f64, 30.0 * k as f64);
+            assert!(first > start - 5.0 && last < end + 5.0, "part {k}: {topic} runs {first:.2}–{last:.2} s, not in {start}–{end} s");
         }
         let d = read_drive_mcap_report(&part(k)).unwrap();
         assert!(d.truncated.is_none());
