@@ -645,7 +645,7 @@ fn remount_about_up_mid_drive_is_detected_and_followed() {
     assert!(back_off_s > back_s + 30.0, "without re-mount detection it took {back_off_s:.1} s, with it {back_s:.1} s");
 }
 
-/// The faster re-mount detectors (off by default; see the README, "Faster
+/// The faster re-mount detectors (off by default; see docs/estimator-notes.md, "Faster
 /// re-mount detection"): on the same re-mount, statistics restarted every
 /// 5 s alone (the short-term detector off) declare it, and the estimate is
 /// back within 8° sooner than with the default detector; with the 5 s
