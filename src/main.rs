@@ -14,6 +14,7 @@ mod plot;
 mod recover;
 mod reset;
 mod run;
+mod status;
 mod train_cmd;
 mod watch;
 mod zenoh_args;
@@ -52,6 +53,8 @@ enum Command {
     Dashboard(dashboard::DashboardArgs),
     /// Make a vehicle re-learn its mounting (after a re-mount) over Zenoh, and check that it did.
     Reset(reset::ResetArgs),
+    /// Ask a vehicle over Zenoh what it runs (version, estimator, weights, config) and estimates now.
+    Status(status::StatusArgs),
 }
 
 fn main() {
@@ -79,6 +82,7 @@ fn main() {
         Command::Watch(a) => watch::run(a),
         Command::Dashboard(a) => dashboard::run(a),
         Command::Reset(a) => reset::run(a),
+        Command::Status(a) => status::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

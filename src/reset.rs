@@ -10,9 +10,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
-use mountnet_bridge::{check_vehicle, StatusJson, YawJson};
+use mountnet_bridge::{check_vehicle, YawJson};
 use zenoh::Wait;
 
+use crate::status::status;
 use crate::zenoh_args::ZenohArgs;
 
 /// Reset a vehicle's alignment over Zenoh and wait until it has taken effect.
@@ -29,15 +30,6 @@ pub struct ResetArgs {
     pub zenoh: ZenohArgs,
 }
 
-/// The vehicle's status, if it answers within `timeout`.
-fn status(session: &zenoh::Session, key: &str, timeout: Duration) -> Result<Option<StatusJson>> {
-    let replies = session.get(key).timeout(timeout).wait().map_err(|e| anyhow!("query {key}: {e}"))?;
-    let Ok(reply) = replies.recv() else { return Ok(None) };
-    let sample = reply.result().map_err(|e| anyhow!("{key}: the vehicle answered with an error: {}", e.payload().try_to_string().unwrap_or_default()))?;
-    let s = serde_json::from_slice(&sample.payload().to_bytes()).map_err(|e| anyhow!("{key}: not a mountnet status ({e}): is the bridge of another version?"))?;
-    Ok(Some(s))
-}
-
 /// Run the command.
 pub fn run(a: ResetArgs) -> Result<()> {
     check_vehicle(&a.vehicle).map_err(|e| anyhow!(e))?;
@@ -48,11 +40,7 @@ pub fn run(a: ResetArgs) -> Result<()> {
     let session = a.zenoh.open()?;
     let status_key = format!("mountnet/{v}/status");
     let Some(before) = status(&session, &status_key, timeout)? else {
-        bail!(
-            "no vehicle '{v}' answered {status_key} through {} within {} s: is its bridge running ([bridge] enabled = true, vehicle = \"{v}\"), and may this client query it?",
-            a.zenoh.connect,
-            a.timeout
-        );
+        bail!(crate::status::no_answer(v, &a.zenoh.connect, a.timeout));
     };
     let n_before = before.estimate.as_ref().map_or(0, |e| e.n);
     let yaw = session.declare_subscriber(format!("mountnet/{v}/yaw")).wait().map_err(|e| anyhow!("subscribe mountnet/{v}/yaw: {e}"))?;

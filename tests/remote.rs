@@ -244,6 +244,17 @@ fn bridge_publishes_answers_status_and_resets_alignment() {
     let out = Command::new(mountnet_bin()).args(["watch", "--vehicle", "test-van", "--lines", "--count", "3", "--connect", &ep]).output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success() && text.lines().count() == 3 && text.contains("test-van t="), "watch: {text}\n{}", String::from_utf8_lossy(&out.stderr));
+    // `mountnet status` reads the same queryable: as the bridge sent it, or a summary.
+    let out = Command::new(mountnet_bin()).args(["status", "--vehicle", "test-van", "--json", "--connect", &ep]).output().unwrap();
+    assert!(out.status.success(), "mountnet status --json: {}", String::from_utf8_lossy(&out.stderr));
+    let st: mountnet_bridge::StatusJson = serde_json::from_slice(&out.stdout).expect("status --json prints the bridge's StatusJson");
+    assert_eq!((st.vehicle.as_str(), st.resets, st.model_hash.as_str()), ("test-van", 1, "classical (no weights)"));
+    assert!(st.config.contains("kitti_2011_10_03_drive_0047") && st.estimate.is_some());
+    let out = Command::new(mountnet_bin()).args(["status", "--vehicle", "test-van", "--config", "--connect", &ep]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let head = format!("test-van: mountnet {} running classical (no weights), 1 reset since its bridge started\n  estimate at t = ", env!("CARGO_PKG_VERSION"));
+    assert!(out.status.success() && text.starts_with(&head) && text.contains("  config:\n    [source]"), "mountnet status: {text}");
+    eprintln!("{}", text.lines().take(2).collect::<Vec<_>>().join("\n"));
     // `mountnet reset` puts the same command and checks that it took effect: the
     // bridge's count of resets goes to 2 and the smoother's count starts again.
     assert!(wait_until(Duration::from_secs(10), || n_of(&yaw) >= 5), "the estimates did not come back after the first reset");
@@ -256,6 +267,9 @@ fn bridge_publishes_answers_status_and_resets_alignment() {
     let out = Command::new(mountnet_bin()).args(["reset", "--vehicle", "no-such-van", "--timeout", "1", "--connect", &ep]).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("no vehicle 'no-such-van' answered mountnet/no-such-van/status"), "mountnet reset of an unknown vehicle: {err}");
+    let out = Command::new(mountnet_bin()).args(["status", "--vehicle", "no-such-van", "--timeout", "1", "--connect", &ep]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("no vehicle 'no-such-van' answered mountnet/no-such-van/status"), "mountnet status of an unknown vehicle: {err}");
     drop(g);
     std::fs::remove_dir_all(&dir).ok();
 }
