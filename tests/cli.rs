@@ -758,3 +758,27 @@ fn fuzzer_found_mcap_length_bombs_are_refused_under_a_memory_limit() {
         assert_clean_error(&out, &[f]);
     }
 }
+
+#[test]
+fn every_command_and_every_node_has_help() {
+    // The commands as `mountnet --help` lists them.
+    let out = mountnet(&["--help"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let commands: Vec<&str> = text.split("Commands:").nth(1).expect("a Commands: section").lines().filter_map(|l| l.split_whitespace().next()).filter(|c| *c != "help").take_while(|c| *c != "Options:").collect();
+    for want in ["estimate", "eval", "train", "run", "watch", "dashboard", "reset", "status"] {
+        assert!(commands.contains(&want), "{want} is not in mountnet --help: {commands:?}");
+    }
+    for c in &commands {
+        let out = mountnet(&[c, "--help"]);
+        let help = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success() && help.contains(&format!("Usage: mountnet {c}")), "mountnet {c} --help:\n{help}");
+    }
+    // Each node binary next to it.
+    let dir = PathBuf::from(env!("CARGO_BIN_EXE_mountnet")).parent().unwrap().to_path_buf();
+    for n in ["acquire", "preprocess", "infer", "smooth", "record", "bridge"] {
+        let out = Command::new(dir.join(format!("mountnet-{n}"))).arg("--help").output().unwrap_or_else(|e| panic!("mountnet-{n}: {e} (cargo build --workspace first)"));
+        let help = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success() && help.contains(&format!("Usage: mountnet-{n}")), "mountnet-{n} --help:\n{help}");
+    }
+}
