@@ -352,7 +352,7 @@ mod tests {
         assert_eq!(r.missing(), 2 * (450 - 270));
         r.finish().unwrap().flush().unwrap();
         assert_eq!(part, 3);
-        assert_eq!(r_counts(&paths), [100, 100, 40, 10]);
+        assert_eq!(sample_counts(&paths), [100, 100, 40, 10]);
         for (k, p) in paths.iter().enumerate() {
             let rec = recovered(p);
             assert!(rec.had_footer && rec.tail_bytes == 0 && rec.damaged_records == 0, "part {k}: {rec:?}");
@@ -368,7 +368,7 @@ mod tests {
         }
     }
 
-    fn r_counts(paths: &[std::path::PathBuf]) -> Vec<usize> {
+    fn sample_counts(paths: &[std::path::PathBuf]) -> Vec<usize> {
         paths.iter().map(|p| read_drive_mcap_report(p).unwrap().drive.samples.len()).collect()
     }
 }

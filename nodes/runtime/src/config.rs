@@ -143,7 +143,6 @@ impl RecordConfig {
         Ok(())
     }
 
-
     /// Whether anything is recorded.
     pub fn any(&self) -> bool {
         self.file.is_some() && (self.imu_raw || self.imu_level || self.yaw_raw || self.yaw_estimate || self.health)
