@@ -198,7 +198,10 @@ fn run(args: Args) -> Result<()> {
     let mut files = FileParts::new(path.clone(), rc.split_s > 0.0, rc.keep_mb);
     let out = files.open_next()?;
     let mut syncer = match rc.sync_s {
-        s if s > 0.0 => Some(Syncer::start(Duration::from_secs_f64(s), path.display().to_string(), |f: File| f.sync_data()).context("cannot start the fsync thread")?),
+        s if s > 0.0 => Some(
+            Syncer::start(Duration::from_secs_f64(s), |(p, f): (PathBuf, File)| f.sync_data().map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", p.display()))))
+                .context("cannot start the fsync thread")?,
+        ),
         _ => None,
     };
     let mut rec = Recorder::new(out, &edges, metadata(&args.config, &text, &cfg)?)

@@ -102,10 +102,10 @@ impl FileParts {
         self.open.as_ref().map_or(&self.path, |(p, _)| p)
     }
 
-    /// A second handle on the open file (for the sync thread).
-    pub fn handle(&self) -> std::io::Result<File> {
+    /// A second handle on the open file, with its path (for the sync thread).
+    pub fn handle(&self) -> std::io::Result<(PathBuf, File)> {
         match &self.open {
-            Some((_, f)) => f.try_clone(),
+            Some((p, f)) => f.try_clone().map(|f| (p.clone(), f)).map_err(|e| std::io::Error::new(e.kind(), format!("{}: no second handle on it: {e}", p.display()))),
             None => Err(std::io::Error::other("no file is open")),
         }
     }
@@ -217,6 +217,7 @@ mod tests {
         for _ in 0..4 {
             let mut w = parts.open_next().unwrap();
             let p = parts.current().to_path_buf();
+            assert_eq!(parts.handle().unwrap().0, p, "the sync thread gets the open part");
             w.write_all(&[1u8; 400]).unwrap();
             names.push(p.file_name().unwrap().to_string_lossy().into_owned());
             assert_eq!(parts.close(w, &p).unwrap(), 400);

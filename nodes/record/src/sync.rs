@@ -67,9 +67,9 @@ pub struct Syncer<T> {
 
 impl<T: Send + 'static> Syncer<T> {
     /// Start the thread. `sync` flushes the recording (`File::sync_data` on a
-    /// second handle on it); a failure is printed with `what`, counted, and the
-    /// recording goes on.
-    pub fn start(interval: Duration, what: String, mut sync: impl FnMut(T) -> io::Result<()> + Send + 'static) -> io::Result<Syncer<T>> {
+    /// second handle on it); a failure is printed (its error names the file),
+    /// counted, and the recording goes on.
+    pub fn start(interval: Duration, mut sync: impl FnMut(T) -> io::Result<()> + Send + 'static) -> io::Result<Syncer<T>> {
         // One ask can wait while a sync runs; more would only repeat it.
         let (tx, rx) = sync_channel::<T>(1);
         let tally = Arc::new(Tally::default());
@@ -84,7 +84,7 @@ impl<T: Send + 'static> Syncer<T> {
                     }
                     Err(e) => {
                         t.failed.fetch_add(1, Ordering::Relaxed);
-                        eprintln!("record: warning: {what}: cannot sync to disk ({e}); recording on, but a power cut may lose more than {interval:?}");
+                        eprintln!("record: warning: cannot sync to disk ({e}); recording on, but a power cut may lose more than {interval:?}");
                     }
                 }
             }
@@ -104,7 +104,7 @@ impl<T: Send + 'static> Syncer<T> {
             Ok(h) => h,
             Err(e) => {
                 self.tally.failed.fetch_add(1, Ordering::Relaxed);
-                eprintln!("record: warning: cannot sync to disk (no second handle on the file: {e}); recording on");
+                eprintln!("record: warning: cannot sync to disk ({e}); recording on");
                 return false;
             }
         };
@@ -147,7 +147,7 @@ mod tests {
     fn a_sync_is_asked_for_at_most_once_per_interval() {
         // Each sync reports that it ran, so that the test asks again only after it.
         let (ran, has_run) = channel::<()>();
-        let mut s = Syncer::start(Duration::from_secs(2), "t.mcap".into(), move |()| {
+        let mut s = Syncer::start(Duration::from_secs(2), move |()| {
             ran.send(()).unwrap();
             Ok(())
         })
@@ -174,7 +174,7 @@ mod tests {
         // waits in the queue and the rest are counted as skipped.
         let (go, wait) = channel::<()>();
         let (started, is_started) = channel::<()>();
-        let mut s = Syncer::start(Duration::from_millis(1), "t.mcap".into(), move |()| {
+        let mut s = Syncer::start(Duration::from_millis(1), move |()| {
             started.send(()).unwrap();
             wait.recv().unwrap();
             Ok(())
@@ -196,11 +196,16 @@ mod tests {
 
     #[test]
     fn a_failing_sync_is_counted_and_the_recording_goes_on() {
-        let mut s = Syncer::start(Duration::ZERO, "t.mcap".into(), |()| Err(io::Error::other("the disk is gone"))).unwrap();
+        let mut s = Syncer::start(Duration::ZERO, |()| Err(io::Error::other("the disk is gone"))).unwrap();
         let t0 = Instant::now();
         assert!(s.after_write(t0, ok));
         let r = s.stop();
         assert_eq!((r.done, r.failed), (0, 1), "{r}");
         assert!(r.to_string().starts_with("synced to disk 0 times") && r.to_string().contains(", 1 failed"), "{r}");
+        // No handle to hand over (the file could not be opened twice): not asked, counted.
+        let mut s = Syncer::start(Duration::ZERO, |()| Ok(())).unwrap();
+        assert!(!s.after_write(t0, || Err(io::Error::other("run-0002.mcap: no second handle on it"))));
+        let r = s.stop();
+        assert_eq!((r.done, r.failed), (0, 1), "{r}");
     }
 }
