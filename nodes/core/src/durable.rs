@@ -7,15 +7,18 @@
 
 use std::path::Path;
 
-/// Flush the folder that holds `path`, so that a file created or renamed
-/// there keeps its name after a power cut. A bare file name means the
-/// current folder.
-pub fn sync_folder_of(path: &Path) -> std::io::Result<()> {
-    let dir = match path.parent() {
+/// The folder that holds `path`; a bare file name means the current folder.
+pub fn folder_of(path: &Path) -> &Path {
+    match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
-    };
-    std::fs::File::open(dir)?.sync_all()
+    }
+}
+
+/// Flush the folder that holds `path` ([`folder_of`]), so that a file
+/// created or renamed there keeps its name after a power cut.
+pub fn sync_folder_of(path: &Path) -> std::io::Result<()> {
+    std::fs::File::open(folder_of(path))?.sync_all()
 }
 
 #[cfg(test)]
@@ -30,6 +33,8 @@ mod tests {
         std::fs::write(&f, "x").unwrap();
         sync_folder_of(&f).unwrap();
         sync_folder_of(Path::new("bare-name.mcap")).unwrap();
+        assert_eq!(folder_of(Path::new("bare-name.mcap")), Path::new("."));
+        assert_eq!(folder_of(&f), d.as_path());
         let e = sync_folder_of(&d.join("no-such-folder").join("x.mcap")).unwrap_err();
         assert_eq!(e.kind(), std::io::ErrorKind::NotFound);
         std::fs::remove_dir_all(&d).unwrap();

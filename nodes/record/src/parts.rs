@@ -48,17 +48,10 @@ impl FileParts {
         FileParts { path, split, keep_bytes: (keep_mb * 1e6) as u64, open: None, opened: 0, removed: 0 }
     }
 
-    fn folder(&self) -> PathBuf {
-        match self.path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-            _ => PathBuf::from("."),
-        }
-    }
-
     /// The parts in the folder, oldest (lowest number) first.
     fn existing_parts(&self) -> Result<Vec<(u32, PathBuf)>> {
         let (stem, ext) = stem_ext(&self.path);
-        let dir = self.folder();
+        let dir = mountnet_core::durable::folder_of(&self.path);
         let mut v = Vec::new();
         for entry in std::fs::read_dir(&dir).with_context(|| format!("{}: cannot list the folder", dir.display()))? {
             let entry = entry.with_context(|| format!("{}: cannot list the folder", dir.display()))?;
